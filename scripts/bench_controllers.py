@@ -6,7 +6,7 @@ Compares, in one run, on the finger's own identified models
 * ``per_bundle_us``: three single-bundle controllers
   (``Controller.for_bundle``), one Python call per bundle per control instant;
 * ``batched_us``: one :class:`sma_mujoco.control.Controller` call for all three
-  (what ``rollout.StudyController`` does).
+  (what the rollouts do).
 
 Every timed call is a control instant (t advances by one period), so both do
 the full update.  Reported: median over repeats of the mean per-instant cost.

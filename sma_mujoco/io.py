@@ -83,7 +83,8 @@ def check_output_dir(path: "str | Path | None", what: str = "output directory") 
 _open_temporaries: set[str] = set()
 
 
-def _pid_alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie counts as gone)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -107,7 +108,7 @@ def sweep_stale_temporaries(path: "str | Path") -> list[Path]:
         if not parts[0].isdigit() or not tmp.is_file():
             continue
         pid = int(parts[0])
-        if pid != os.getpid() and not _pid_alive(pid):
+        if pid != os.getpid() and not pid_alive(pid):
             with contextlib.suppress(OSError):
                 tmp.unlink()
                 removed.append(tmp)

@@ -382,30 +382,6 @@ def _env() -> dict:
     return env
 
 
-def _descendants(pid: int) -> set[int]:
-    children: dict[int, list[int]] = {}
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        children.setdefault(int(fields[1]), []).append(int(stat.parent.name))
-    out, todo = set(), [pid]
-    while todo:
-        for c in children.get(todo.pop(), []):
-            if c not in out:
-                out.add(c)
-                todo.append(c)
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
-    except OSError:
-        return False
-
-
 def _until(pred, limit_s: float = 120.0) -> bool:
     """Poll ``pred`` (a bound against a hang, not a timing)."""
     t_end = time.monotonic() + limit_s
@@ -432,7 +408,7 @@ def _start_sweep(tmp_path: Path, out: Path, config: str = TINY) -> subprocess.Po
 
 
 def _no_orphans(family: set[int]) -> bool:
-    return _until(lambda: not any(_alive(p) for p in family), 30.0)
+    return _until(lambda: not any(io.pid_alive(p) for p in family), 30.0)
 
 
 @pytest.fixture(scope="module")
@@ -453,7 +429,7 @@ def test_a_signal_stops_the_sweep_cleanly_and_the_resume_is_exact(how, tmp_path,
     out = tmp_path / "out"
     proc = _start_sweep(tmp_path, out)
     assert _until(lambda: proc.poll() is not None or len(_rows(out)) >= 1)
-    family = _descendants(proc.pid)
+    family = parallel.descendants(proc.pid)
     if how == "SIGINT":
         os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
     else:
@@ -483,9 +459,9 @@ def test_a_second_ctrl_c_terminates_the_workers_at_once(tmp_path):
     # is still waiting for them when the second comes; stop once both workers run a case
     proc = _start_sweep(tmp_path, out, TINY.replace("hold_s = 0.2", "hold_s = 300.0"))
     assert _until(lambda: proc.poll() is not None or ("to run" in (tmp_path / "err").read_text()
-                                                      and len(_descendants(proc.pid)) >= 3))
+                                                      and len(parallel.descendants(proc.pid)) >= 3))
     time.sleep(1.0)  # the workers have taken their first cases (each takes seconds)
-    family = _descendants(proc.pid)
+    family = parallel.descendants(proc.pid)
     os.killpg(proc.pid, signal.SIGINT)
     assert _until(lambda: proc.poll() is not None or "waiting for" in (tmp_path / "err").read_text())
     os.killpg(proc.pid, signal.SIGINT)
@@ -513,11 +489,11 @@ def test_workers_die_with_a_killed_parent(tmp_path):
     proc = subprocess.Popen([sys.executable, "-c", WORKER_POOL], env=_env(), stdout=subprocess.PIPE, text=True,
                             cwd=tmp_path)
     workers = [int(p) for p in proc.stdout.readline().split()]
-    family = _descendants(proc.pid)
+    family = parallel.descendants(proc.pid)
     assert len(workers) == 2 and set(workers) <= family
     proc.kill()  # SIGKILL: no handler of the parent runs
     proc.wait()
-    assert _no_orphans(family), [p for p in family if _alive(p)]
+    assert _no_orphans(family), [p for p in family if io.pid_alive(p)]
 
 
 def test_a_stop_swallowed_by_a_native_call_is_raised_at_the_next_progress_line(monkeypatch):

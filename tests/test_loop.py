@@ -7,6 +7,7 @@ import pytest
 
 from sma_mujoco import sim
 from sma_mujoco.bundle.actuator import Param
+from sma_mujoco.control import Controller
 from sma_mujoco.studies import rollout
 from sma_mujoco.testbed import Testbed
 
@@ -142,7 +143,7 @@ def test_grip_task_validation_runs_in_the_rollout():
         uses_heat_expected = True
 
         def __init__(self, identifications):
-            self.inner = rollout.StudyController(identifications)
+            self.inner = Controller(identifications)
             self.calls = 0
 
         def reset(self):
@@ -175,7 +176,7 @@ def test_rollout_samples_every_physics_step_on_request():
     for fine in (False, True):
         env = finger_grip.load("tip_palmar", "fast")
         env.reset()
-        traces.append(rollout.simulate(env, rollout.StudyController(identifications), release_tail_s=0.0, per_physics_step=fine))
+        traces.append(rollout.simulate(env, Controller(identifications), release_tail_s=0.0, per_physics_step=fine))
     coarse, fine = traces
     assert fine.steps == 20 * coarse.steps
     assert np.array_equal(fine.buffer[::20], coarse.buffer)

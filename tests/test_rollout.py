@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sma_mujoco import cli
-from sma_mujoco.control import artifacts
+from sma_mujoco.control import Controller, artifacts
 from sma_mujoco.studies import rollout
 
 
@@ -101,7 +101,7 @@ def test_unknown_names_are_listed(capsys):
     err = capsys.readouterr().err
     assert "fist" in err and "cylindrical" in err
     with pytest.raises(ValueError, match="apid"):
-        rollout.StudyController([], kind="mpc")
+        Controller([], kind="mpc")
 
 
 def test_missing_controller_model_says_how_to_make_it():

@@ -22,7 +22,6 @@ commanded current.  Plant internals are never read.
 """
 from sma_mujoco.control.controller import Controller, ControllerOptions
 from sma_mujoco.control.identify import (
-           KINDS,
            Identification,
            PlantMismatchWarning,
            default_identification_path,
@@ -34,6 +33,7 @@ from sma_mujoco.control.itae import (
            itae_disturbance_pid,
            tune_local,
 )
+from sma_mujoco.control.kinds import KINDS
 
 __all__ = ["KINDS", "Controller", "Identification", "ControllerOptions", "PIDGains", "PlantMismatchWarning",
            "default_identification_path", "itae_disturbance_pi", "itae_disturbance_pid", "load_identification", "tune_local"]

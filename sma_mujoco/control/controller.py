@@ -74,12 +74,12 @@ from scipy.signal import butter, sosfilt_zi
 
 from sma_mujoco.control.identify import (
     FEEDBACK_MIN_MA,
-    KINDS,
     KP_FULL_RANGE_ERROR,
     NOMINAL_RATE_HZ,
     Identification,
     gain_tables,
 )
+from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.wire import preisach as _pz
 
 DERIVATIVE_FILTER_N = 10.0
@@ -97,8 +97,8 @@ _KIND_CODE = {"ip": _IP, "pid": _PID, "apid": _APID, "apid-study": _STUDY}
 assert set(_KIND_CODE) == set(KINDS)
 
 # columns of the per-bundle parameter array
-(_LO, _DU, _OFFSET, _EPS, _IMAX, _ION, _IPRE, _TAUTH, _KNEE, _FBMIN, _TABLO0, _TABLO1, _KP, _TI, _TD,
- _NPRM) = range(16)
+(_LO, _DU, _OFFSET, _EPS, _IMAX, _ION, _IPRE, _THETAPRE, _TAUTH, _KNEE, _FBMIN, _TABLO0, _TABLO1, _KP, _TI, _TD,
+ _NPRM) = range(17)
 
 
 def _finite(name: str, value, lo: float | None = None, hi: float | None = None, strict: bool = False) -> None:
@@ -184,14 +184,13 @@ def _control_step(kind, preheat_on, lead_on, ref, meas_in, heat_expected, everet
     """One control instant for every bundle: measure → reference model → feedforward → feedback → caps → preheat.
 
     ``counters``: [next noise column (advanced here when noisy), Butterworth primed].
-    ``law_prm``: [stall error, stall rate, stall margin, stall time, reference-model τ, preheat θ].
+    ``law_prm``: [stall error, stall rate, stall margin, stall time, reference-model τ].
     """
     use_filter = sos.shape[0] > 0
     k_noise = counters[0]
     primed = counters[1]
     e_stall, r_stall, m_stall, t_stall = law_prm[0], law_prm[1], law_prm[2], law_prm[3]
     w_ref = dt / (law_prm[4] + dt)
-    theta_pre = law_prm[5]
     for b in range(ref.shape[0]):
         # measurement: noise, then the optional Butterworth (primed at its steady state on the first sample)
         y = meas_in[b]
@@ -262,10 +261,15 @@ def _control_step(kind, preheat_on, lead_on, ref, meas_in, heat_expected, everet
             if kind != 3:
                 # stall: the command exceeds what the major heating branch — the most current any
                 # history needs for this strain — asks for, and the strain does not follow
-                u_heat = _pz.inverse(table, lo, du, s_base[b], cum_base[b], 1, r - prm[b, _OFFSET], eps)
-                if e > e_stall and rate[b] < r_stall and u > u_heat + m_stall:
-                    stall_t[b] += dt
-                elif e <= e_stall or rate[b] >= r_stall:
+                # — computed only while the strain lags and does not move: otherwise no stall can hold
+                lagging = e > e_stall and rate[b] < r_stall
+                u_heat = math.nan
+                if lagging or t_stall <= 0.0:
+                    u_heat = _pz.inverse(table, lo, du, s_base[b], cum_base[b], 1, r - prm[b, _OFFSET], eps)
+                if lagging:
+                    if u > u_heat + m_stall:
+                        stall_t[b] += dt
+                else:
                     stall_t[b] = 0.0
                 stalled[b] = stall_t[b] >= t_stall
                 if stalled[b]:
@@ -282,8 +286,8 @@ def _control_step(kind, preheat_on, lead_on, ref, meas_in, heat_expected, everet
             u_next = u + di
             floor = prm[b, _IPRE] if (preheat_on and heat_expected[b]) else 0.0
             idle = u_ff <= lo and e > 0.0
-            if not stalled[b] and not idle and not ((u_next > cap and e > 0.0) or (u_next < floor and e < 0.0)
-                                                    or (u_next < floor and floor > 0.0)):
+            if not stalled[b] and not idle and not ((u_next > cap and e > 0.0)
+                                                    or (u_next < floor and (e < 0.0 or floor > 0.0))):
                 integ[b] += di
                 u = u_next
             if stalled[b] and u > cap:
@@ -294,7 +298,7 @@ def _control_step(kind, preheat_on, lead_on, ref, meas_in, heat_expected, everet
         # preheat: hold (or boost to) the preheat level while a heating command is expected
         i_on, i_pre = prm[b, _ION], prm[b, _IPRE]
         if preheat_on and heat_expected[b]:
-            u_pre = i_pre if theta[b] >= theta_pre else i_max
+            u_pre = i_pre if theta[b] >= prm[b, _THETAPRE] else i_max
             if u < u_pre:
                 u = u_pre
         u = min(max(u, 0.0), i_max)
@@ -316,6 +320,8 @@ class Controller:
     currents [A] in an internal buffer, overwritten on the next call; between
     control instants it returns the held output.
     """
+
+    uses_heat_expected = True  # the simulation loop passes the reference's heat_expected
 
     def __init__(self, identifications: list[Identification], kind: str = "apid", options: ControllerOptions | None = None):
         if kind not in KINDS:
@@ -376,11 +382,8 @@ class Controller:
                 for j in range(5):
                     self._gain_tab[b, br, j, : t[j].size] = t[j]
         self._preheat_on = bool(o.preheat and kind != "apid-study")
-        theta_pre = (self._prm[:, _IPRE] / self._prm[:, _ION]) ** 2
-        if not np.allclose(theta_pre, theta_pre[0]):
-            raise ValueError("every bundle's preheat must be the same fraction of its onset")
-        self._law_prm = np.array([o.stall_error, o.stall_rate, o.stall_margin_a, o.stall_time_s, o.reference_tau_s,
-                                  theta_pre[0]])
+        self._prm[:, _THETAPRE] = (self._prm[:, _IPRE] / self._prm[:, _ION]) ** 2  # preheat's thermal state
+        self._law_prm = np.array([o.stall_error, o.stall_rate, o.stall_margin_a, o.stall_time_s, o.reference_tau_s])
         self._lead_on = bool(o.lead and kind == "apid")
 
         # state

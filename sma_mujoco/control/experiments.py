@@ -55,11 +55,11 @@ import numpy as np
 
 from sma_mujoco.control.controller import Controller, ControllerOptions
 from sma_mujoco.control.identify import (
-    KINDS,
     Identification,
     load_identification,
     plant_fingerprint,
 )
+from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.io import jsonable
 from sma_mujoco.sim.loop import Constant
 from sma_mujoco.sim.trace import Trace

@@ -97,7 +97,6 @@ KP_FULL_RANGE_ERROR = 1e-3                # 0.1 % strain error may command at mo
 UNITS = {"current_ma": "mA", "K": "% strain per A", "tau_s": "s", "td_s": "s", "kp": "A per % strain",
          "ti_s": "s", "strain": "%", "reaction_curves.K": "reaction-curve gain eps_ss/I (Eq. 4-9)",
          "local_models.K": "local slope d eps/dI of a 10 mA step at a warm steady state"}
-KINDS = ("apid", "apid-study", "pid", "ip")
 
 
 class PlantMismatchWarning(UserWarning):
@@ -523,18 +522,6 @@ class Identification:
 
     def preisach(self, batch: int = 1) -> Preisach:
         return Preisach(self.table, batch=batch)
-
-    def gain_arrays(self, kind: str = "apid", branch: str = "heating",
-                    rate_hz: float = NOMINAL_RATE_HZ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(current_a, kp [A per unit strain], ti_s, td_s) of one gain table (``kind`` apid /
-        apid-study; for apid one ``branch``), retuned for ``rate_hz``."""
-        tabs = gain_tables(self, rate_hz) if rate_hz != NOMINAL_RATE_HZ else self.gains
-        rows = tabs["apid"][branch] if kind == "apid" else tabs[kind]
-        i = np.array([g["current_ma"] for g in rows], dtype=float) / 1000.0
-        kp = np.array([g["kp"] for g in rows], dtype=float) * 100.0  # A/% → A per unit strain
-        ti = np.array([g["ti_s"] for g in rows], dtype=float)
-        td = np.array([g["td_s"] for g in rows], dtype=float)
-        return i, kp, ti, td
 
     def check_plant(self, plant: dict, *, stacklevel: int = 2) -> list[str]:
         """Warn (PlantMismatchWarning) if ``plant`` differs from the identified one; return the diffs."""

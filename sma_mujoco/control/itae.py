@@ -28,7 +28,6 @@ PID fits); below that the PI settings of the same rule set apply.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 #: (a, b) pairs of the Lopez et al. (1967) load-disturbance ITAE rules.
@@ -39,7 +38,6 @@ PI_KP_A, PI_KP_B = 0.859, -0.977
 PI_TI_A, PI_TI_B = 0.674, -0.680
 #: θ/τ range of the original correlations (Lopez et al. fitted 0.1…1).
 FIT_RANGE = (0.1, 1.0)
-RATIO_RANGE = FIT_RANGE
 #: θ/τ range over which the study applies its ITAE rule; the local tuning evaluates the rule inside it.
 VALIDITY_RANGE = (0.02, 4.0)
 #: Below this θ/τ the local model has no dead time for a derivative to act on: PI settings.
@@ -72,7 +70,7 @@ def itae_disturbance_pid(gain: float, tau_s: float, dead_time_s: float) -> PIDGa
     kp = (KP_A / gain) * r**KP_B
     ti = tau_s / (TI_A * r**TI_B)
     td = TD_A * tau_s * r**TD_B
-    lo, hi = RATIO_RANGE
+    lo, hi = FIT_RANGE
     return PIDGains(kp=float(kp), ti_s=float(ti), td_s=float(td), in_range=bool(lo <= r <= hi))
 
 
@@ -81,7 +79,7 @@ def itae_disturbance_pi(gain: float, tau_s: float, dead_time_s: float) -> PIDGai
     r = _check(gain, tau_s, dead_time_s)
     kp = (PI_KP_A / gain) * r**PI_KP_B
     ti = tau_s / (PI_TI_A * r**PI_TI_B)
-    lo, hi = RATIO_RANGE
+    lo, hi = FIT_RANGE
     return PIDGains(kp=float(kp), ti_s=float(ti), td_s=0.0, in_range=bool(lo <= r <= hi))
 
 
@@ -92,7 +90,7 @@ class LocalTuning:
     gains: PIDGains
     form: str            # "PI" or "PID"
     ratio: float         # θ/τ of the model (θ including the control loop's own delay)
-    ratio_used: float    # θ/τ the rule was evaluated at (clamped to RATIO_RANGE)
+    ratio_used: float    # θ/τ the rule was evaluated at (clamped to VALIDITY_RANGE)
 
 
 def tune_local(gain: float, tau_s: float, dead_time_s: float, loop_delay_s: float = 0.0) -> LocalTuning:
@@ -112,8 +110,3 @@ def tune_local(gain: float, tau_s: float, dead_time_s: float, loop_delay_s: floa
     if ratio < PID_MIN_RATIO:
         return LocalTuning(itae_disturbance_pi(gain, tau_s, used * tau_s), "PI", ratio, used)
     return LocalTuning(itae_disturbance_pid(gain, tau_s, used * tau_s), "PID", ratio, used)
-
-
-def ratio_in_range(tau_s: float, dead_time_s: float) -> bool:
-    lo, hi = RATIO_RANGE
-    return math.isfinite(tau_s) and tau_s > 0 and lo <= dead_time_s / tau_s <= hi

@@ -4,3 +4,5 @@
 JOINTS = ("mcp", "pip", "dip")
 #: The phalanx each joint drives.
 PHALANGES = ("proximal", "intermediate", "distal")
+#: Wires one palm module holds (docs/model.md §1.3).
+MAX_WIRES_PER_MODULE = 52

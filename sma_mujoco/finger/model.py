@@ -24,9 +24,8 @@ import numpy as np
 from dm_control import mujoco as dm_mujoco
 
 from sma_mujoco import resources
-from sma_mujoco.finger.constants import JOINTS
+from sma_mujoco.finger.constants import JOINTS, MAX_WIRES_PER_MODULE
 
-MAX_WIRES_PER_MODULE = 52  # docs/model.md §11.3
 TENDON_Y_M = {"mcp": -0.006, "pip": 0.0, "dip": 0.006}  # tendon planes (finger.xml)
 # Rim sites: radius r + 0.3 mm at psi = -45 deg (finger.xml comments).
 RIM_CLEARANCE_M = 0.0003

@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from sma_mujoco import finger
-from sma_mujoco.control import artifacts
+from sma_mujoco.control import Controller, artifacts
 from sma_mujoco.finger.model import set_bias_springs
 from sma_mujoco.studies import rollout
 from sma_mujoco.wire import preisach
@@ -59,7 +59,7 @@ def _record_tensions(posture: str, pace: str, identifications) -> tuple[np.ndarr
     env = finger_grip.load(posture, pace)
     env.reset()
     m, d = env.physics.model.ptr, env.physics.data.ptr
-    policy = rollout.StudyController(identifications, "apid")
+    policy = Controller(identifications, "apid")
     policy.reset()
     state0 = np.empty(mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS))
     mujoco.mj_getState(m, d, state0, mujoco.mjtState.mjSTATE_FULLPHYSICS)

@@ -62,8 +62,8 @@ def bundle_limits(params: finger.FingerParams = finger.FingerParams(), identific
     (0 A, or the a-PID's preheat), the formation (one bundle at I_max until the joint has
     passed every posture's angle, or ``MAX_FORM_S``) and, from the state at which the joint
     reaches each angle, the release (0 A until within 2° of open, or ``MAX_RELEASE_S``)."""
+    from sma_mujoco.control.artifacts import load_bundle_identifications
     from sma_mujoco.control.controller import Controller
-    from sma_mujoco.studies.rollout import load_bundle_identifications
     from sma_mujoco.tasks import finger_grip
 
     identifications = identifications if identifications is not None else load_bundle_identifications(params)
@@ -79,7 +79,14 @@ def bundle_limits(params: finger.FingerParams = finger.FingerParams(), identific
     n_settle = int(round(SETTLE_S / dt))
     off = sim.Constant(np.zeros(3))
     targets = _targets()
+    # the settle state, cold (0 A) and preheated by the a-PID, is the same for every bundle: once each
     preheat = Controller(identifications, "apid")
+    settled = {}
+    for warm in (False, True):
+        env.reset()
+        sim.run(plant, preheat if warm else off, n_settle, substeps=n_sub,
+                heat_expected=np.ones((n_settle, 3), dtype=bool), validate=check)
+        settled[warm] = sim.copy_state(m, d)
     rows = []
     for j, joint in enumerate(finger.JOINTS):
         goals = {p: float(a[j]) for p, a in targets.items()}
@@ -88,10 +95,7 @@ def bundle_limits(params: finger.FingerParams = finger.FingerParams(), identific
         form = {}
         states = {}
         for warm in (False, True):
-            env.reset()
-            preheat.reset()
-            sim.run(plant, preheat if warm else off, n_settle, substeps=n_sub,
-                    heat_expected=np.ones((n_settle, 3), dtype=bool), validate=check)
+            mujoco.mj_copyData(d, m, settled[warm])
             t0 = d.time
             left = dict(goals)
             reached = {}

@@ -4,8 +4,8 @@ One rollout (:func:`run_episode`) serves the CLI, the demo, the benchmarks and
 the tests: a dm_control grip-cycle environment (``tasks/finger_grip.py``)
 stepped at 100 Hz by a policy through the simulation loop
 (:func:`sma_mujoco.sim.run`), every control step sampled into its trace, read
-through a :class:`GripTrace`.  The scripted policy is the study's controller
-(:class:`StudyController`): the task's bundle-strain references (finger
+through a :class:`GripTrace`.  The scripted policy is the controller
+(:class:`sma_mujoco.control.Controller`): the task's bundle-strain references (finger
 kinematics, gearing, ``underactuation="model"``) → one inverse-Preisach
 feedforward + a-PID per bundle, each identified on the test bed for that
 bundle's wire count and bias (``sma_mujoco/data/controller_finger_<joint>_*.json``).
@@ -25,41 +25,13 @@ from numba import njit
 from sma_mujoco import finger, sim
 from sma_mujoco.bundle.actuator import check_clamps
 from sma_mujoco.control import controller as ctl
-from sma_mujoco.control import identify
 from sma_mujoco.control.artifacts import load_bundle_identifications
+from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.finger import trajectories
 from sma_mujoco.sim import metrics
 from sma_mujoco.sim.trace import Trace
 
-CONTROLLERS = identify.KINDS
-
-
-class StudyController:
-    """Inverse Preisach + (a-)PID per bundle, fed by the task's strain references.
-
-    ``kind``: one of :data:`CONTROLLERS` — ``"apid"`` (the default, corrected
-    adaptive PID), ``"apid-study"`` (the study's literal rule), ``"pid"`` (fixed
-    gains) or ``"ip"`` (inverse-Preisach open loop); see
-    :mod:`sma_mujoco.control.controller`.  Each bundle keeps its own identified
-    model; all bundles are computed in one compiled call per control instant.
-    Call as ``currents = policy(t, strain_ref, strain_measured, heat_expected)``.
-    """
-
-    uses_heat_expected = True
-
-    def __init__(self, identifications: list[identify.Identification], kind: str = "apid",
-                 options: ctl.ControllerOptions | None = None):
-        if kind not in CONTROLLERS:
-            raise ValueError(f"unknown controller {kind!r}; valid: {list(CONTROLLERS)}")
-        self.kind = kind
-        self.controller = ctl.Controller(identifications, kind, options)
-
-    def reset(self) -> None:
-        self.controller.reset()
-
-    def __call__(self, t: float, strain_ref: np.ndarray, strain_measured: np.ndarray,
-                 heat_expected: np.ndarray | None = None) -> np.ndarray:
-        return self.controller(t, strain_ref, strain_measured, heat_expected)
+CONTROLLERS = KINDS
 
 
 # ----------------------------------------------------------------------------- the loop
@@ -204,7 +176,8 @@ def run_episode(posture: str, pace: str, controller: str = "apid", *, seed: int 
     env = finger_grip.load(posture, pace, params=params, random=seed, **task_kwargs)
     if policy is None:
         opts = options or ctl.ControllerOptions(seed=seed)
-        policy = StudyController(identifications if identifications is not None else load_bundle_identifications(params), controller, opts)
+        policy = ctl.Controller(identifications if identifications is not None else load_bundle_identifications(params),
+                                controller, opts)
     physics, task = env.physics, env.task
     if disturbance is not None:
         disturbance(physics)

@@ -58,12 +58,13 @@ from typing import Annotated, Literal, Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr, ValidationError
 
-JOINTS = ("mcp", "pip", "dip")
-MAX_WIRES_PER_MODULE = 52        # finger.MAX_WIRES_PER_MODULE (not imported: it loads MuJoCo)
+from sma_mujoco.control.kinds import KINDS
+from sma_mujoco.finger.constants import JOINTS, MAX_WIRES_PER_MODULE
+
 PALM_MAX_BUNDLE_LENGTH_MM = 66.0  # the longest bundle that fits the palm (the study; docs/model.md §1.1)
 MAX_PULLEY_RADIUS_MM = 6.0       # FingerParams: the tendon guides sit 6 mm from each joint
 DIAMETERS_UM = (150, 300)
-CONTROLLERS = ("apid", "apid-study", "pid", "ip")   # rollout.CONTROLLERS
+CONTROLLERS = KINDS
 OBJECTIVES = {                   # name → Optuna direction
     "tip_force_safe_n": "maximize",
     "tip_force_max_n": "maximize",

@@ -27,6 +27,7 @@ from pydantic import (
 )
 
 from sma_mujoco import finger
+from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.finger import trajectories
 
 SECTIONS = ("sweep", "base", "grid", "variant")
@@ -36,7 +37,7 @@ PER_JOINT = ("wires", "gear", "return_stiffness_nm", "joint_damping_nms")
 DESIGN_KEYS = tuple(f.name for f in dataclasses.fields(finger.FingerParams))
 DESIGN_TEXT = ("material", "orientation")
 CONTROLLER_KEYS = ("kind", "options")
-CONTROLLER_KINDS = ("apid", "apid-study", "pid", "ip")   # rollout.CONTROLLERS (not imported here: it loads the simulation)
+CONTROLLER_KINDS = KINDS
 OPTION_KEYS = ("rate_hz", "i_max_a", "noise_std", "filter_cutoff_hz")  # ControllerOptions less its seed
 DISTURBANCE_KEYS = ("ambient_c", "air_speed_m_s")
 TASK_KEYS = ("settle_s", "hold_s", "init_noise_deg")
