@@ -1,27 +1,61 @@
 # Two entry points for a fresh machine: `make demo` and `make test`.
+#
+# Installs are locked: requirements/run.lock (demo) and requirements/test.lock (tests)
+# pin every package with its hashes; `make lock` refreshes both from pyproject.toml,
+# `make test-latest` runs the suite on the newest versions pyproject.toml allows.
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
+LATEST := .venv-latest
+TOOLS := .venv-tools
+UV_VERSION := 0.13.15
+LOCK_FLAGS := --generate-hashes --python-version 3.11 --python-platform x86_64-manylinux_2_28 --quiet \
+              --custom-compile-command "make lock"
 export MUJOCO_GL ?= disable
 
-.PHONY: demo test test-all clean
+.PHONY: demo test test-all test-latest lock clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
 
-$(VENV)/.installed: $(BIN)/python pyproject.toml
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+# the locked packages (hash-checked), then the project itself without resolving anything more
+# (--no-build-isolation: its build backend is the locked setuptools)
+$(VENV)/.installed-run: $(BIN)/python pyproject.toml requirements/run.lock
+	$(BIN)/python -m pip install --quiet --require-hashes -r requirements/run.lock
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $@
 
-demo: $(VENV)/.installed
+$(VENV)/.installed-test: $(BIN)/python pyproject.toml requirements/test.lock
+	$(BIN)/python -m pip install --quiet --require-hashes -r requirements/test.lock
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
+	touch $@ $(VENV)/.installed-run
+
+demo: $(VENV)/.installed-run
 	$(BIN)/sma-finger demo
 
-test: $(VENV)/.installed
+# the quick loop for development: everything but the tests marked slow
+# (every published target is still checked)
+test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest -q -m "not slow"
 
-test-all: $(VENV)/.installed
+# the whole suite (what CI runs)
+test-all: $(VENV)/.installed-test
 	$(BIN)/python -m pytest -q
 
+# the newest versions pyproject.toml allows, in a separate environment: drift shows here first
+test-latest:
+	test -x $(LATEST)/bin/python || $(PY) -m venv $(LATEST)
+	$(LATEST)/bin/python -m pip install --quiet --upgrade pip
+	$(LATEST)/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[test]'
+	$(LATEST)/bin/python -m pip list --format=freeze > $(LATEST)/versions.txt
+	$(LATEST)/bin/python -m pytest -q -m "not slow"
+
+# refresh both locks from pyproject.toml (uv resolves; the run lock is constrained by the
+# test lock, so the demo and the tests get the same version of every shared package)
+lock:
+	test -x $(TOOLS)/bin/uv || ($(PY) -m venv $(TOOLS) && $(TOOLS)/bin/python -m pip install --quiet uv==$(UV_VERSION))
+	$(TOOLS)/bin/uv pip compile pyproject.toml --extra test $(LOCK_FLAGS) -o requirements/test.lock
+	$(TOOLS)/bin/uv pip compile pyproject.toml $(LOCK_FLAGS) -c requirements/test.lock -o requirements/run.lock
+
 clean:
-	rm -rf $(VENV) build dist *.egg-info .numba_cache runs
+	rm -rf $(VENV) $(LATEST) $(TOOLS) build dist *.egg-info .numba_cache runs
