@@ -7,13 +7,14 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 LATEST := .venv-latest
+FLOORS := .venv-floors
 TOOLS := .venv-tools
 UV_VERSION := 0.13.15
 LOCK_FLAGS := --generate-hashes --python-version 3.11 --python-platform x86_64-manylinux_2_28 --quiet \
               --custom-compile-command "make lock"
 export MUJOCO_GL ?= disable
 
-.PHONY: demo test test-all test-latest lock clean
+.PHONY: demo test test-all test-latest test-floors lock clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -50,6 +51,17 @@ test-latest:
 	$(LATEST)/bin/python -m pip list --format=freeze > $(LATEST)/versions.txt
 	$(LATEST)/bin/python -m pytest -q -m "not slow"
 
+# the oldest versions pyproject.toml allows for the project's own dependencies (uv's
+# lowest-direct resolution), in a separate environment: the floors are real only if this passes
+test-floors:
+	test -x $(TOOLS)/bin/uv || ($(PY) -m venv $(TOOLS) && $(TOOLS)/bin/python -m pip install --quiet uv==$(UV_VERSION))
+	test -x $(FLOORS)/bin/python || $(PY) -m venv $(FLOORS)
+	$(TOOLS)/bin/uv pip compile pyproject.toml --extra test --resolution lowest-direct --python-version 3.11 \
+	    --quiet -o $(FLOORS)/floors.txt
+	$(FLOORS)/bin/python -m pip install --quiet -r $(FLOORS)/floors.txt
+	$(FLOORS)/bin/python -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(FLOORS)/bin/python -m pytest -q -m "not slow"
+
 # refresh both locks from pyproject.toml (uv resolves; the run lock is constrained by the
 # test lock, so the demo and the tests get the same version of every shared package)
 lock:
@@ -58,4 +70,4 @@ lock:
 	$(TOOLS)/bin/uv pip compile pyproject.toml $(LOCK_FLAGS) -c requirements/test.lock -o requirements/run.lock
 
 clean:
-	rm -rf $(VENV) $(LATEST) $(TOOLS) build dist *.egg-info .numba_cache runs
+	rm -rf $(VENV) $(LATEST) $(FLOORS) $(TOOLS) build dist *.egg-info .numba_cache runs

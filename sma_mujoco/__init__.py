@@ -34,4 +34,28 @@ def _numba_cache_dir() -> str:
 if "NUMBA_CACHE_DIR" not in _os.environ:
     _os.environ["NUMBA_CACHE_DIR"] = _numba_cache_dir()
 
+
+def _checkout_subpackages() -> None:
+    """Make ``sma_mujoco.models`` / ``sma_mujoco.tasks`` importable from a source checkout.
+
+    The checkout keeps ``models/`` and ``tasks/`` at its top; an install maps them into the
+    package (pyproject.toml ``package-dir``).  When this ``__init__`` is the checkout's own —
+    an editable install, or the source tree shadowing an installed wheel because Python runs
+    from the checkout root — the top of the checkout joins the package's search path, so the
+    two subpackages resolve to the checkout's directories exactly as they do when installed.
+    """
+    here = _Path(__file__).resolve().parent
+    root = here.parent
+    if (here / "tasks").is_dir() or not (root / "tasks" / "__init__.py").is_file():
+        return  # an installed package (it carries its own tasks/), or not a checkout
+    try:
+        is_ours = 'name = "sma_mujoco"' in (root / "pyproject.toml").read_text(encoding="utf-8")
+    except OSError:
+        is_ours = False
+    if is_ours and str(root) not in __path__:
+        __path__.append(str(root))
+
+
+_checkout_subpackages()
+
 __version__ = "0.1.0"

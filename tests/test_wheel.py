@@ -11,8 +11,11 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.slow
-def test_wheel_install_runs_a_simulation(tmp_path):
+@pytest.fixture(scope="module")
+def wheel_venv(tmp_path_factory):
+    """A fresh venv with the built wheel installed (non-editable); its dependencies come from
+    this environment. Returns (python, site-packages, scratch dir)."""
+    tmp_path = tmp_path_factory.mktemp("wheel")
     dist = tmp_path / "dist"
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
                     "-w", str(dist), str(ROOT)], check=True, cwd=tmp_path)
@@ -26,6 +29,18 @@ def test_wheel_install_runs_a_simulation(tmp_path):
     Path(site, "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", site, str(wheel)],
                    check=True)
+    return py, site, tmp_path
+
+
+def _env(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH",)}
+    env["NUMBA_CACHE_DIR"] = str(tmp_path / "numba")
+    return env
+
+
+@pytest.mark.slow
+def test_wheel_install_runs_a_simulation(wheel_venv):
+    py, site, tmp_path = wheel_venv
     code = (
         "import sma_mujoco, pathlib\n"
         "from sma_mujoco import resources\n"
@@ -42,7 +57,27 @@ def test_wheel_install_runs_a_simulation(tmp_path):
         "assert rec.temp_c[-1] > 60, rec.temp_c[-1]\n"
         "print('ok', rec.strain[-1])\n"
     )
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH",)}
-    env["NUMBA_CACHE_DIR"] = str(tmp_path / "numba")
-    out = subprocess.run([str(py), "-c", code], check=True, capture_output=True, text=True, cwd=tmp_path, env=env)
+    out = subprocess.run([str(py), "-c", code], check=True, capture_output=True, text=True, cwd=tmp_path,
+                         env=_env(tmp_path))
     assert out.stdout.startswith("ok")
+
+
+@pytest.mark.slow
+def test_checkout_root_shadowing_a_wheel_install_still_imports_tasks_and_models(wheel_venv):
+    """From the checkout root the source tree shadows an installed wheel (Python puts the
+    working directory first); its models/ and tasks/ must still be sma_mujoco.models/.tasks."""
+    py, _site, tmp_path = wheel_venv
+    code = (
+        "import pathlib, sma_mujoco, sma_mujoco.tasks.finger_grip, sma_mujoco.models\n"
+        "from sma_mujoco import resources\n"
+        f"root = pathlib.Path({str(ROOT)!r})\n"
+        "assert pathlib.Path(sma_mujoco.__file__).resolve().parent == root / 'sma_mujoco', sma_mujoco.__file__\n"
+        "assert resources.tasks_dir().resolve() == root / 'tasks', resources.tasks_dir()\n"
+        "assert resources.model_path('scene.xml').resolve() == root / 'models' / 'scene.xml'\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run([str(py), "-c", code], capture_output=True, text=True, cwd=ROOT, env=_env(tmp_path))
+    assert out.returncode == 0 and out.stdout.startswith("ok"), out.stderr
+    cli = subprocess.run([str(py), "-m", "sma_mujoco.cli", "--help"], capture_output=True, text=True, cwd=ROOT,
+                         env=_env(tmp_path))
+    assert cli.returncode == 0 and "rollout" in cli.stdout, cli.stderr
