@@ -29,7 +29,7 @@ def wheel_venv(tmp_path_factory):
     Path(site, "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", site, str(wheel)],
                    check=True)
-    return py, site, tmp_path
+    return py, site, tmp_path, wheel
 
 
 def _env(tmp_path):
@@ -40,7 +40,7 @@ def _env(tmp_path):
 
 @pytest.mark.slow
 def test_wheel_install_runs_a_simulation(wheel_venv):
-    py, site, tmp_path = wheel_venv
+    py, site, tmp_path, _wheel = wheel_venv
     code = (
         "import sma_mujoco, pathlib\n"
         "from sma_mujoco import resources\n"
@@ -66,7 +66,7 @@ def test_wheel_install_runs_a_simulation(wheel_venv):
 def test_checkout_root_shadowing_a_wheel_install_still_imports_tasks_and_models(wheel_venv):
     """From the checkout root the source tree shadows an installed wheel (Python puts the
     working directory first); its models/ and tasks/ must still be sma_mujoco.models/.tasks."""
-    py, _site, tmp_path = wheel_venv
+    py, _site, tmp_path, _wheel = wheel_venv
     code = (
         "import pathlib, sma_mujoco, sma_mujoco.tasks.finger_grip, sma_mujoco.models\n"
         "from sma_mujoco import resources\n"
@@ -81,3 +81,18 @@ def test_checkout_root_shadowing_a_wheel_install_still_imports_tasks_and_models(
     cli = subprocess.run([str(py), "-m", "sma_mujoco.cli", "--help"], capture_output=True, text=True, cwd=ROOT,
                          env=_env(tmp_path))
     assert cli.returncode == 0 and "rollout" in cli.stdout, cli.stderr
+
+
+@pytest.mark.slow
+def test_wheel_ships_the_license(wheel_venv):
+    """The Apache-2.0 text the metadata names travels in the wheel (PEP 639 License-File)."""
+    import zipfile
+    wheel = wheel_venv[3]
+    with zipfile.ZipFile(wheel) as z:
+        names = [n for n in z.namelist() if n.endswith("licenses/LICENSE")]
+        assert names, z.namelist()
+        text = z.read(names[0]).decode()
+        meta = z.read(next(n for n in z.namelist() if n.endswith(".dist-info/METADATA"))).decode()
+    assert "Apache License" in text and "Version 2.0" in text
+    assert (ROOT / "LICENSE").read_text() == text
+    assert "License-Expression: Apache-2.0" in meta
