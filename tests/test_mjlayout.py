@@ -1,4 +1,4 @@
-"""The actuator's memory path: mjModel/mjData offsets from MuJoCo's C headers, cross-checked
+"""The actuator's memory path: mjModel/mjData offsets from ``mujoco.introspect``, cross-checked
 against the bindings (and a C compiler where one is installed), no read outside a struct,
 and a clear error on a MuJoCo whose layout differs."""
 import ctypes
@@ -6,9 +6,11 @@ import dataclasses
 import inspect
 import shutil
 import subprocess
+from pathlib import Path
 
 import mujoco
 import pytest
+from mujoco.introspect import ast_nodes, structs
 
 from sma_mujoco.bundle import actuator
 from sma_mujoco.bundle import mjlayout as _mjlayout
@@ -18,10 +20,10 @@ from sma_mujoco.testbed import build
 
 @pytest.fixture(scope="module")
 def layouts():
-    return _mjlayout.parse_headers()
+    return _mjlayout.struct_layouts()
 
 
-def test_offsets_from_headers_match_bindings(layouts):
+def test_offsets_match_bindings(layouts):
     checked = _mjlayout.verify(layouts, tuple(actuator._MODEL_FIELDS), tuple(actuator._DATA_FIELDS))
     # not only the callbacks' fields: every size, option and non-empty array of the probes,
     # up to the last member of each struct
@@ -77,14 +79,14 @@ def test_mismatching_layout_fails_with_a_clear_message(layouts):
     shifted = {n: dataclasses.replace(f, offset=f.offset - 8) if f.offset >= layouts["mjData"]["act"].offset
                else f for n, f in layouts["mjData"].fields.items()}
     wrong = dict(layouts, mjData=dataclasses.replace(layouts["mjData"], fields=shifted))
-    with pytest.raises(UnsupportedMuJoCoError, match=r"does not match the layout of its headers.*mjData\.act "
-                                                     r".*mujoco>=4,<5"):
+    with pytest.raises(UnsupportedMuJoCoError, match=r"does not match the struct layout mujoco\.introspect "
+                                                     r"describes.*mjData\.act .*mujoco>=4,<5"):
         _mjlayout.verify(wrong, (), ("act",))
 
 
 def test_mixed_installation_fails_with_a_clear_message(layouts, monkeypatch):
     monkeypatch.setattr(mujoco, "mj_version", lambda: 3003007)
-    with pytest.raises(UnsupportedMuJoCoError, match="headers .* are version .* but the library is 3003007"):
+    with pytest.raises(UnsupportedMuJoCoError, match="built from the headers of version .* but the library is 3003007"):
         _mjlayout.verify(layouts)
 
 
@@ -94,23 +96,31 @@ def test_unexpected_field_type_fails_with_a_clear_message(monkeypatch):
         actuator._callback_fields()
 
 
-def test_missing_or_unreadable_headers_fail_with_a_clear_message(tmp_path):
-    with pytest.raises(UnsupportedMuJoCoError, match="header .*mjtype.h is missing"):
-        _mjlayout.parse_headers(tmp_path)
-    src = _mjlayout.include_dir()
-    for name in _mjlayout.HEADERS:
-        shutil.copy(src / name, tmp_path / name)
-    text = (tmp_path / "mjdata.h").read_text()
-    (tmp_path / "mjdata.h").write_text(text.replace("  mjtNum* act;", "#if mjNEW\n  mjtNum* act;\n#endif"))
-    with pytest.raises(UnsupportedMuJoCoError, match="unsupported preprocessor line '#if mjNEW'"):
-        _mjlayout.parse_headers(tmp_path)
+def test_undescribed_member_fails_with_a_clear_message():
+    """A struct description this layout cannot lay out names the member, before anything is built."""
+    def with_act(new_type):
+        data = structs.STRUCTS["mjData"]
+        fields = [dataclasses.replace(f, type=new_type) if getattr(f, "name", None) == "act" else f
+                  for f in data.fields]
+        return {**structs.STRUCTS, "mjData": ast_nodes.StructDecl(data.name, data.declname, fields)}
+
+    with pytest.raises(UnsupportedMuJoCoError, match=r"mjData\.act has the type mjtNew, which this layout"):
+        _mjlayout.struct_layouts(with_act(ast_nodes.ValueType("mjtNew")))
+    union = ast_nodes.AnonymousUnionDecl([structs.STRUCTS["mjData"].fields[0]])
+    with pytest.raises(UnsupportedMuJoCoError, match=r"mjData\.act has the type union"):
+        _mjlayout.struct_layouts(with_act(union))
+    without_data = {k: v for k, v in structs.STRUCTS.items() if k != "mjData"}
+    with pytest.raises(UnsupportedMuJoCoError, match="mujoco.introspect describes no mjData"):
+        _mjlayout.struct_layouts(without_data)
+    # an unknown pointee is only a name: the pointer itself is laid out
+    pointer = ast_nodes.PointerType(ast_nodes.ValueType("mjtNew"))
+    assert _mjlayout.struct_layouts(with_act(pointer))["mjData"]["act"].ctype == "mjtNew*"
 
 
-def test_fields_match_mujoco_introspect(layouts):
-    """MuJoCo's own Python description of its structs (generated from the same headers) agrees:
-    the same members in the same order, the same fixed array extents, pointers where pointers."""
-    from mujoco.introspect import ast_nodes, structs
-
+def test_every_member_laid_out_in_order_without_overlap(layouts):
+    """One top-level field per member that mujoco.introspect declares, in declaration order,
+    pointers where it declares pointers, each after the end of the previous one (C layout),
+    and sizeof(struct) the end of the last one rounded up to the struct's alignment."""
     for struct, layout in layouts.items():
         ours = [f for n, f in layout.fields.items() if "." not in n]
         theirs = structs.STRUCTS[struct].fields
@@ -119,15 +129,23 @@ def test_fields_match_mujoco_introspect(layouts):
             assert f.pointer == isinstance(t.type, ast_nodes.PointerType), (struct, f.name)
             extents = tuple(t.type.extents) if isinstance(t.type, ast_nodes.ArrayType) else ()
             assert f.dims == extents, (struct, f.name)
+        for a, b in zip(ours, ours[1:]):
+            assert a.offset + a.size <= b.offset, (struct, a.name, b.name)
+        alignment = ctypes.alignment(layout.cstruct)
+        assert layout.size == -(-(ours[-1].offset + ours[-1].size) // alignment) * alignment, struct
 
 
-@pytest.mark.skipif(mujoco.__version__ != "4.0.1", reason="sizes published for MuJoCo 4.0.1")
-def test_struct_sizes_of_mujoco_4_0_1(layouts):
-    assert layouts["mjModel"].size == 5712 and layouts["mjData"].size == 162120
+# sizeof(mjModel), sizeof(mjData) of MuJoCo releases on 64-bit Linux (as the C compiler lays them out)
+STRUCT_SIZES = {"4.0.1": (5712, 162120), "4.1.0": (5736, 162136)}
+
+
+@pytest.mark.skipif(mujoco.__version__ not in STRUCT_SIZES, reason="no published sizes for this MuJoCo")
+def test_struct_sizes_of_the_installed_mujoco(layouts):
+    assert (layouts["mjModel"].size, layouts["mjData"].size) == STRUCT_SIZES[mujoco.__version__]
 
 
 @pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler")
-def test_offsets_from_headers_match_the_c_compiler(layouts, tmp_path):
+def test_offsets_match_the_c_compiler(layouts, tmp_path):
     """offsetof/sizeof of every member (nested ones included) as the platform compiler lays them out."""
     lines = ["#include <stdio.h>", "#include <stddef.h>", "#include <mujoco/mjdata.h>", "int main(void) {"]
     expected = []
@@ -139,7 +157,8 @@ def test_offsets_from_headers_match_the_c_compiler(layouts, tmp_path):
             expected.append((f.offset, f.size))
     lines += ["  return 0;", "}"]
     (tmp_path / "layout.c").write_text("\n".join(lines))
-    subprocess.run(["cc", "-std=c11", "-I", str(_mjlayout.include_dir().parent), "-o", str(tmp_path / "layout"),
+    include = Path(mujoco.__file__).resolve().parent / "include"  # the C headers shipped in the wheel
+    subprocess.run(["cc", "-std=c11", "-I", str(include), "-o", str(tmp_path / "layout"),
                     str(tmp_path / "layout.c")], check=True)
     out = subprocess.run([str(tmp_path / "layout")], check=True, capture_output=True, text=True).stdout.split("\n")
     got = [int(v) if " " not in v else tuple(map(int, v.split())) for v in out if v]
@@ -148,7 +167,7 @@ def test_offsets_from_headers_match_the_c_compiler(layouts, tmp_path):
     assert not mismatches, mismatches[:5]
 
 
-def test_install_builds_the_callbacks_from_the_header_offsets(monkeypatch):
+def test_install_builds_the_callbacks_from_the_layout_offsets(monkeypatch):
     seen = {}
     real = actuator._build_callbacks
 

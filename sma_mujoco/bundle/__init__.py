@@ -2,5 +2,5 @@
 
 :mod:`.actuator` (parameter and state layout, the compiled callbacks, building bundles into
 a spec, readouts) and :mod:`.mjlayout` (the mjModel/mjData field offsets the callbacks
-read, taken from MuJoCo's own C headers and checked against the running library).
+read, laid out from ``mujoco.introspect`` and checked against the running library).
 """

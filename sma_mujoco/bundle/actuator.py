@@ -31,9 +31,9 @@ implicit or implicitfast integrators (RK4 would mix the stages).
 **Parameters live in ``mjModel``**: per-actuator constants in
 ``actuator_user`` (``Param``), the plant's Everett table in a ``<numeric>``
 field.  The callbacks find these through the ``mjModel``/``mjData`` field
-offsets of MuJoCo's own C headers (``_mjlayout``: parsed once per process and
-cross-checked against the running library; no read outside a struct, no
-per-data registration), so copies of models and data made by any library work
+offsets that ``mujoco.introspect`` describes (``_mjlayout``: laid out once per
+process and cross-checked against the running library; no read outside a struct,
+no per-data registration), so copies of models and data made by any library work
 unchanged.
 """
 from __future__ import annotations
@@ -167,22 +167,22 @@ _i32p = _pointer_cast(types.int32)
 _i64p = _pointer_cast(types.int64)
 
 
-# the mjModel/mjData fields the callbacks read, with their C types in the MuJoCo 4 headers
+# the mjModel/mjData fields the callbacks read, with their C types in MuJoCo 4
 _MODEL_FIELDS = {"nuser_actuator": "int64_t", "opt.timestep": "double", "actuator_user": "double*",
                  "actuator_actadr": "int*", "numeric_data": "double*"}
 _DATA_FIELDS = {"act": "double*", "act_dot": "double*", "ctrl": "double*", "actuator_length": "double*"}
 
 
 def _callback_fields() -> dict[str, tuple[_mjlayout.Field, int]]:
-    """The fields the callbacks read and ``sizeof`` of their struct, from MuJoCo's C headers.
+    """The fields the callbacks read and ``sizeof`` of their struct, from ``mujoco.introspect``.
 
-    The layout is parsed from the headers of the installed wheel and cross-checked
+    The layout is built from the struct description of the installed bindings and cross-checked
     against the running library (:func:`_mjlayout.verify`: version, then every size,
     option and array pointer of two probe models); a different MuJoCo, or a field
     whose type is not the one the callbacks read, raises a clear error here, before
     any callback is built.  Every read lies inside its struct: offset + size ≤ sizeof.
     """
-    layouts = _mjlayout.parse_headers()
+    layouts = _mjlayout.struct_layouts()
     _mjlayout.verify(layouts, tuple(_MODEL_FIELDS), tuple(_DATA_FIELDS))
     out = {}
     for struct, fields in (("mjModel", _MODEL_FIELDS), ("mjData", _DATA_FIELDS)):
