@@ -17,7 +17,7 @@ import time
 
 import mujoco
 
-from sma_mujoco.bundle import actuator
+from sma_mujoco.bundle import callbacks
 from sma_mujoco.testbed import build
 
 
@@ -37,7 +37,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", help="also write the figures as JSON")
     args = ap.parse_args(argv)
 
-    actuator.install()
+    callbacks.install()
     sma_model, _ = build(wires=args.wires)
     motor_model, _ = build(wires=args.wires, actuation="motor")
     sma_data, motor_data = mujoco.MjData(sma_model), mujoco.MjData(motor_model)

@@ -8,7 +8,7 @@ trajectory.  The agent drives the finger directly:
 * **action** — the three bundle currents [A], MCP, PIP, DIP; the bounds [0, I_max]
   come from the actuators' ``ctrlrange``.  A request outside them is clamped by the
   SMA actuator, counted (``physics.clamp_counts()``) and reported once per episode
-  (``actuator.check_clamps``) when the episode ends.
+  (``readout.check_clamps``) when the episode ends.
 * **observation** — an ``OrderedDict`` of named arrays, all from MJCF sensors or the
   bundles' state: ``joint_angles`` [rad], ``joint_velocities`` [rad/s],
   ``bundle_strains`` (fraction of the 66 mm bundle), ``reference_joint_angles``
@@ -54,7 +54,8 @@ from dm_control.suite import base
 from dm_control.utils import containers, rewards
 
 from sma_mujoco import finger
-from sma_mujoco.bundle import actuator
+from sma_mujoco.bundle import callbacks
+from sma_mujoco.bundle.readout import check_clamps, first_non_finite
 from sma_mujoco.finger import kinematics, trajectories
 
 CONTROL_TIMESTEP_S = 0.01      # the study's 100 Hz control rate (docs/model.md §8.2)
@@ -197,7 +198,7 @@ class GripTask(base.Task):
     # --- dm_control Task API
     def initialize_episode(self, physics):
         """Cold wires (mj_resetData), extended finger (± ``init_noise_deg``, seeded)."""
-        actuator.install()  # the SMA callbacks are process-global: make sure they are ours
+        callbacks.install()  # the SMA callbacks are process-global: make sure they are ours
         if self.init_noise_deg > 0:
             lo, hi = physics.model.jnt_range[:3].T
             q = self.random.uniform(-1.0, 1.0, size=3) * math.radians(self.init_noise_deg)
@@ -214,7 +215,7 @@ class GripTask(base.Task):
         action = np.asarray(action, dtype=float)
         if action.shape != (3,):
             raise ValueError(f"action must be the 3 bundle currents (mcp, pip, dip) in A, got shape {action.shape}")
-        bad = actuator.first_non_finite(action)
+        bad = first_non_finite(action)
         if bad >= 0:
             raise ValueError(f"bundle currents must be finite, got {action} ({finger.JOINTS[bad]}: {action[bad]})")
         return action
@@ -225,7 +226,7 @@ class GripTask(base.Task):
 
     def after_step(self, physics):
         if not self._clamps_reported and physics.time() >= self.cycle.duration_s - 0.5 * CONTROL_TIMESTEP_S:
-            actuator.check_clamps(physics.bundles, physics.data.ptr)
+            check_clamps(physics.bundles, physics.data.ptr)
             self._clamps_reported = True
 
     def get_observation(self, physics):

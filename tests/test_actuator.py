@@ -6,8 +6,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from sma_mujoco.bundle import actuator
-from sma_mujoco.bundle.actuator import Slot
+from sma_mujoco.bundle import callbacks
+from sma_mujoco.bundle.mjcf import add_bundle, compile_spec, set_environment
+from sma_mujoco.bundle.params import ACTDIM, Param, Slot
+from sma_mujoco.bundle.readout import (BundleReadout, CurrentLimitWarning, check_clamps, get_state, set_currents,
+                                       set_state)
 from sma_mujoco.testbed import Testbed, build
 
 
@@ -42,9 +45,9 @@ def test_repeated_mj_forward_does_not_corrupt_memory(tb):
 
 def test_state_save_restore_is_bit_identical(tb):
     tb.run(0.35, 1.5)
-    state = actuator.get_state(tb.model, tb.data)
+    state = get_state(tb.model, tb.data)
     first = tb.run(lambda t: 0.4 * (t < 0.5), 2.0).arrays()
-    actuator.set_state(tb.model, tb.data, state)
+    set_state(tb.model, tb.data, state)
     second = tb.run(lambda t: 0.4 * (t < 0.5), 2.0).arrays()
     for key in ("strain", "temp_c", "force_n", "xi"):
         assert np.array_equal(first[key], second[key]), key
@@ -61,13 +64,13 @@ def test_same_inputs_give_bit_identical_trajectory():
 def test_over_limit_current_is_clamped_and_reported(tb):
     ref = Testbed()
     ref.run(0.4, 2.0)
-    with pytest.warns(actuator.CurrentLimitWarning, match="outside"):
-        actuator.set_currents(tb.readout, tb.data, [1.0])
+    with pytest.warns(CurrentLimitWarning, match="outside"):
+        set_currents(tb.readout, tb.data, [1.0])
     mujoco.mj_step(tb.model, tb.data, 2000)
     assert tb.readout.clamp_counts(tb.data)[0] == 2000
     assert tb.temperature_c() == pytest.approx(ref.temperature_c(), abs=1e-9)
-    with pytest.warns(actuator.CurrentLimitWarning, match="2000 step"):
-        actuator.check_clamps(tb.readout, tb.data)
+    with pytest.warns(CurrentLimitWarning, match="2000 step"):
+        check_clamps(tb.readout, tb.data)
     # the reported current/power are the clamped ones
     assert tb.readout.current_a(tb.data)[0] == pytest.approx(0.4)
 
@@ -81,7 +84,7 @@ def test_negative_current_is_clamped(tb):
 
 def test_nan_current_raises_and_is_safe_in_the_callback(tb):
     with pytest.raises(ValueError, match="bundle 'bundle'"):
-        actuator.set_currents(tb.readout, tb.data, [float("nan")])
+        set_currents(tb.readout, tb.data, [float("nan")])
     tb.data.ctrl[tb.readout.ids] = np.nan
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -92,18 +95,18 @@ def test_nan_current_raises_and_is_safe_in_the_callback(tb):
 
 def test_wrong_number_of_currents(tb):
     with pytest.raises(ValueError, match="expected 1 currents"):
-        actuator.set_currents(tb.readout, tb.data, [0.1, 0.2])
+        set_currents(tb.readout, tb.data, [0.1, 0.2])
 
 
 def test_bad_bundle_parameters():
     spec = mujoco.MjSpec.from_string('<mujoco><worldbody><body><joint name="j" type="slide"/>'
                                      '<geom size="0.01" mass="0.1"/></body></worldbody></mujoco>')
     with pytest.raises(ValueError, match="positive integer"):
-        actuator.add_bundle(spec, "b", joint="j", wires=-3)
+        add_bundle(spec, "b", joint="j", wires=-3)
     with pytest.raises(ValueError, match="unknown material"):
-        actuator.add_bundle(spec, "b", joint="j", wires=3, material="unobtainium")
+        add_bundle(spec, "b", joint="j", wires=3, material="unobtainium")
     with pytest.raises(ValueError, match="exactly one"):
-        actuator.add_bundle(spec, "b", wires=3)
+        add_bundle(spec, "b", wires=3)
     with pytest.raises(ValueError, match="positive integer"):
         Testbed(wires=0)
 
@@ -111,9 +114,9 @@ def test_bad_bundle_parameters():
 def test_rk4_is_rejected():
     spec = mujoco.MjSpec.from_string('<mujoco><option integrator="RK4"/><worldbody><body><joint name="j" '
                                      'type="slide"/><geom size="0.01" mass="0.1"/></body></worldbody></mujoco>')
-    actuator.add_bundle(spec, "b", joint="j", wires=3)
+    add_bundle(spec, "b", joint="j", wires=3)
     with pytest.raises(ValueError, match="RK4"):
-        actuator.compile_spec(spec)
+        compile_spec(spec)
 
 
 def test_force_scales_with_wire_count():
@@ -138,33 +141,33 @@ def test_works_through_dm_control_physics():
     from dm_control.mujoco import wrapper
     model, _ = build()
     physics = dm_mujoco.Physics.from_model(wrapper.MjModel(model))
-    actuator.install()
+    callbacks.install()
     physics.data.ctrl[:] = 0.4
     for _ in range(2000):
         physics.step()
-    r = actuator.BundleReadout(physics.model.ptr)
+    r = BundleReadout(physics.model.ptr)
     assert r.temperature_c(physics.data.ptr)[0] > 60
 
 
 def test_actuator_state_lives_in_act(tb):
-    assert tb.model.actuator_actnum[0] == actuator.ACTDIM
+    assert tb.model.actuator_actnum[0] == ACTDIM
     tb.run(0.4, 1.0)
     a = tb.readout.adr[0]
     assert tb.data.act[a + Slot.DTEMP] > 30 and 0 < tb.data.act[a + Slot.XI] <= 1
 
 
 def test_set_environment_writes_ambient_and_air_speed_and_keeps_what_is_not_given(tb):
-    ids, p = tb.readout.ids, actuator.Param
-    actuator.set_environment(tb.model, ids, air_speed_m_s=1.5)
+    ids, p = tb.readout.ids, Param
+    set_environment(tb.model, ids, air_speed_m_s=1.5)
     assert tb.model.actuator_user[ids, p.AIR_SPEED].tolist() == [1.5]
     assert tb.model.actuator_user[ids, p.T_AMB].tolist() == [tb.config.temp_amb_c]
-    actuator.set_environment(tb.model, ids, ambient_c=30.0)
+    set_environment(tb.model, ids, ambient_c=30.0)
     assert tb.model.actuator_user[ids, p.T_AMB].tolist() == [30.0]
     assert tb.model.actuator_user[ids, p.AIR_SPEED].tolist() == [1.5]
     assert tb.readout.temperature_c(tb.data)[0] == pytest.approx(30.0 + tb.data.act[tb.readout.adr[0] + Slot.DTEMP])
     tb.set_air_speed(-2.0)  # the rig's setter clamps at still air
     assert tb.model.actuator_user[ids, p.AIR_SPEED].tolist() == [0.0]
     with pytest.raises(ValueError, match="air speed"):
-        actuator.set_environment(tb.model, ids, air_speed_m_s=-1.0)
+        set_environment(tb.model, ids, air_speed_m_s=-1.0)
     with pytest.raises(ValueError, match="ambient"):
-        actuator.set_environment(tb.model, ids, ambient_c=float("nan"))
+        set_environment(tb.model, ids, ambient_c=float("nan"))

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from sma_mujoco import finger
-from sma_mujoco.bundle import actuator
+from sma_mujoco.bundle.params import Param
+from sma_mujoco.bundle.readout import BundleReadout, set_currents
 from sma_mujoco.testbed import RigConfig, Testbed
 from sma_mujoco.testbed import characterize as ch
 from sma_mujoco.wire import heat
@@ -19,9 +20,9 @@ SINK = heat.HEAT_SINK_ALUMINIUM_W_K
 
 
 def _bundle_params(model):
-    readout = actuator.BundleReadout(model)
+    readout = BundleReadout(model)
     user = model.actuator_user[readout.ids]
-    return user[:, actuator.Param.AIR_SPEED], user[:, actuator.Param.CONDUCTANCE]
+    return user[:, Param.AIR_SPEED], user[:, Param.CONDUCTANCE]
 
 
 def test_default_cooling_is_natural():
@@ -90,10 +91,10 @@ def test_cooling_assist_cools_the_finger_bundles_faster():
     def temps_after_release(cooling):
         model = finger.build_model(finger.FingerParams(cooling=cooling), scene=False)
         data = mujoco.MjData(model)
-        readout = actuator.BundleReadout(model)
-        actuator.set_currents(readout, data, readout.i_max)
+        readout = BundleReadout(model)
+        set_currents(readout, data, readout.i_max)
         mujoco.mj_step(model, data, nstep=int(3.0 / model.opt.timestep))
-        actuator.set_currents(readout, data, np.zeros(3))
+        set_currents(readout, data, np.zeros(3))
         mujoco.mj_step(model, data, nstep=int(1.0 / model.opt.timestep))
         return readout.temperature_c(data)
 

@@ -109,8 +109,8 @@ def test_cold_bundles_hold_the_extended_finger():
         mujoco.mj_step(model, data)
     assert np.all(np.abs(np.degrees(data.qpos)) < 1.0)
     area = finger.wire_area_m2("150um")
-    from sma_mujoco.bundle import actuator
-    force = actuator.BundleReadout(model).force_n(data)
+    from sma_mujoco.bundle.readout import BundleReadout
+    force = BundleReadout(model).force_n(data)
     # the MCP bundle also carries the whole finger's weight, G_mcp / r ≈ 6.1 N·mm / 2.3 mm ≈ 2.6 N
     # (palm up); PIP and DIP rest on their 0° stops, which carry their phalanges' weight, and
     # the decoupled tendons take none of MCP's
@@ -187,27 +187,27 @@ def test_joint_limits_overshoot_less_than_2_deg():
     data = mujoco.MjData(model)
     _, peak, _ = _run(model, data, 3.0, [0.4, 0.4, 0.4])
     hi = np.degrees(model.jnt_range[:, 1])
-    from sma_mujoco.bundle import actuator
-    assert actuator.BundleReadout(model).force_n(data) == pytest.approx([208] * 3, rel=0.05)
+    from sma_mujoco.bundle.readout import BundleReadout
+    assert BundleReadout(model).force_n(data) == pytest.approx([208] * 3, rel=0.05)
     assert np.all(peak > hi - 0.5) and np.all(peak - hi < 2.0), peak - hi   # measured ≈ 0.1–0.5°
 
 
 def test_over_limit_current_is_clamped_and_reported():
     """Requests above I_max (and below 0) on the three bundles are clamped by the actuator,
     counted in BundleReadout.clamp_counts and reported by check_clamps."""
-    from sma_mujoco.bundle import actuator
+    from sma_mujoco.bundle.readout import BundleReadout, CurrentLimitWarning, check_clamps, set_currents
     model = finger.build_model()
     data = mujoco.MjData(model)
-    readout = actuator.BundleReadout(model)
-    with pytest.warns(actuator.CurrentLimitWarning):
-        applied = actuator.set_currents(readout, data, [0.8, 0.4, -0.1])
+    readout = BundleReadout(model)
+    with pytest.warns(CurrentLimitWarning):
+        applied = set_currents(readout, data, [0.8, 0.4, -0.1])
     assert applied == pytest.approx([0.4, 0.4, 0.0])
     for _ in range(10):
         mujoco.mj_step(model, data)
     counts = readout.clamp_counts(data)
     assert counts[0] == 10 and counts[1] == 0 and counts[2] == 10
-    with pytest.warns(actuator.CurrentLimitWarning) as record:
-        assert list(actuator.check_clamps(readout, data)) == list(counts)
+    with pytest.warns(CurrentLimitWarning) as record:
+        assert list(check_clamps(readout, data)) == list(counts)
     reported = " ".join(str(w.message) for w in record)
     assert "mcp_bundle" in reported and "dip_bundle" in reported and "pip_bundle" not in reported
     # the clamped MCP bundle heats exactly like one at 400 mA

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from sma_mujoco.bundle.actuator import Param
+from sma_mujoco.bundle.params import Param
 from sma_mujoco.testbed import Testbed
 from sma_mujoco.wire import heat
 from sma_mujoco.wire.materials import FLEXINOL_150UM

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sma_mujoco import sim
-from sma_mujoco.bundle.actuator import Param
+from sma_mujoco.bundle.params import Param
 from sma_mujoco.control import Controller
 from sma_mujoco.studies import rollout
 from sma_mujoco.testbed import Testbed
@@ -127,7 +127,7 @@ def test_same_inputs_give_the_same_trace():
 
 def test_bad_commands_are_stopped_before_the_plant(tb):
     """The default check: a NaN raises naming the bundle; out of range warns (once) and is clamped."""
-    from sma_mujoco.bundle.actuator import CurrentLimitWarning
+    from sma_mujoco.bundle.readout import CurrentLimitWarning
 
     with pytest.raises(ValueError, match="'bundle'.*finite"):
         tb.loop(sim.Constant([math.nan]), 3)

@@ -12,7 +12,7 @@ import mujoco
 import pytest
 from mujoco.introspect import ast_nodes, structs
 
-from sma_mujoco.bundle import actuator
+from sma_mujoco.bundle import callbacks, kernel, mjcf, params, readout
 from sma_mujoco.bundle import mjlayout as _mjlayout
 from sma_mujoco.bundle.mjlayout import UnsupportedMuJoCoError
 from sma_mujoco.testbed import build
@@ -24,11 +24,11 @@ def layouts():
 
 
 def test_offsets_match_bindings(layouts):
-    checked = _mjlayout.verify(layouts, tuple(actuator._MODEL_FIELDS), tuple(actuator._DATA_FIELDS))
+    checked = _mjlayout.verify(layouts, tuple(callbacks._MODEL_FIELDS), tuple(callbacks._DATA_FIELDS))
     # not only the callbacks' fields: every size, option and non-empty array of the probes,
     # up to the last member of each struct
-    assert set(actuator._MODEL_FIELDS) <= set(checked["mjModel"])
-    assert set(actuator._DATA_FIELDS) <= set(checked["mjData"])
+    assert set(callbacks._MODEL_FIELDS) <= set(checked["mjModel"])
+    assert set(callbacks._DATA_FIELDS) <= set(checked["mjData"])
     assert len(checked["mjModel"]) > 300 and len(checked["mjData"]) > 100
     assert checked["mjModel"][-1] == "signature" and checked["mjData"][-1] == "signature"
     # and on a real SMA model: the values the callbacks will read are the bindings' ones
@@ -40,13 +40,13 @@ def test_offsets_match_bindings(layouts):
     assert _mjlayout.read_field(m_raw, layouts["mjModel"], "opt.timestep") == model.opt.timestep
     for name in ("actuator_user", "actuator_actadr", "numeric_data"):
         assert _mjlayout.read_field(m_raw, layouts["mjModel"], name) == getattr(model, name).ctypes.data, name
-    for name in actuator._DATA_FIELDS:
+    for name in callbacks._DATA_FIELDS:
         assert _mjlayout.read_field(d_raw, layouts["mjData"], name) == getattr(data, name).ctypes.data, name
 
 
 def test_callbacks_read_the_declared_types(layouts):
-    fields = actuator._callback_fields()
-    assert set(fields) == set(actuator._MODEL_FIELDS) | set(actuator._DATA_FIELDS)
+    fields = callbacks._callback_fields()
+    assert set(fields) == set(callbacks._MODEL_FIELDS) | set(callbacks._DATA_FIELDS)
     assert fields["nuser_actuator"][0].size == 8          # mjtSize, read as int64
     assert fields["actuator_actadr"][0].base_size == 4     # int*, read as int32
     for name in ("act", "act_dot", "ctrl", "actuator_length", "actuator_user", "numeric_data"):
@@ -54,7 +54,7 @@ def test_callbacks_read_the_declared_types(layouts):
 
 
 def test_no_read_outside_struct(layouts):
-    for name, (f, size) in actuator._callback_fields().items():
+    for name, (f, size) in callbacks._callback_fields().items():
         assert 0 <= f.offset and f.offset + f.size <= size, name
     for struct in ("mjModel", "mjData"):
         layout = layouts[struct]
@@ -69,9 +69,10 @@ def test_no_read_outside_struct(layouts):
     beyond["nq"] = dataclasses.replace(beyond["nq"], offset=layouts["mjModel"].size)
     with pytest.raises(UnsupportedMuJoCoError, match="outside sizeof"):
         _mjlayout.read_field(raw, dataclasses.replace(layouts["mjModel"], fields=beyond), "nq")
-    # the actuator itself no longer touches raw memory from the bindings' addresses
-    source = inspect.getsource(actuator)
-    assert "_address" not in source and "from_address" not in source
+    # the actuator itself never touches raw memory from the bindings' addresses (only the cross-check does)
+    for module in (params, kernel, callbacks, mjcf, readout):
+        source = inspect.getsource(module)
+        assert "_address" not in source and "from_address" not in source, module.__name__
 
 
 def test_mismatching_layout_fails_with_a_clear_message(layouts):
@@ -91,9 +92,9 @@ def test_mixed_installation_fails_with_a_clear_message(layouts, monkeypatch):
 
 
 def test_unexpected_field_type_fails_with_a_clear_message(monkeypatch):
-    monkeypatch.setitem(actuator._MODEL_FIELDS, "nuser_actuator", "int")
+    monkeypatch.setitem(callbacks._MODEL_FIELDS, "nuser_actuator", "int")
     with pytest.raises(UnsupportedMuJoCoError, match=r"mjModel\.nuser_actuator is int64_t .* read it as int"):
-        actuator._callback_fields()
+        callbacks._callback_fields()
 
 
 def test_undescribed_member_fails_with_a_clear_message():
@@ -169,23 +170,23 @@ def test_offsets_match_the_c_compiler(layouts, tmp_path):
 
 def test_install_builds_the_callbacks_from_the_layout_offsets(monkeypatch):
     seen = {}
-    real = actuator._build_callbacks
+    real = callbacks._build_callbacks
 
     def spy(off):
         seen.update(off)
         return real(off)
 
-    monkeypatch.setattr(actuator, "_build_callbacks", spy)
-    installed = dict(actuator._callbacks)
-    actuator._callbacks.clear()
+    monkeypatch.setattr(callbacks, "_build_callbacks", spy)
+    installed = dict(callbacks._callbacks)
+    callbacks._callbacks.clear()
     try:
-        actuator.install()
+        callbacks.install()
     finally:
         # put the process's callbacks back (MuJoCo must never keep a pointer to freed code)
-        actuator._callbacks.clear()
-        actuator._callbacks.update(installed)
+        callbacks._callbacks.clear()
+        callbacks._callbacks.update(installed)
         if installed:
-            actuator.install()
+            callbacks.install()
         else:
-            actuator.uninstall()
-    assert seen == {name: f.offset for name, (f, _) in actuator._callback_fields().items()}
+            callbacks.uninstall()
+    assert seen == {name: f.offset for name, (f, _) in callbacks._callback_fields().items()}

@@ -7,7 +7,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from sma_mujoco import finger
-from sma_mujoco.bundle import actuator
+from sma_mujoco.bundle.readout import BundleReadout, set_currents
 from sma_mujoco.viz import replay
 
 DURATION_S = 0.5
@@ -19,8 +19,8 @@ def recording(tmp_path_factory):
     path = tmp_path_factory.mktemp("rrd") / "open_loop.rrd"
     model = finger.build_model(finger.FingerParams(), scene=True)
     data = mujoco.MjData(model)
-    readout = actuator.BundleReadout(model)
-    actuator.set_currents(readout, data, CURRENTS_A)
+    readout = BundleReadout(model)
+    set_currents(readout, data, CURRENTS_A)
     rec = replay.Recorder(model, path=path, application_id="sma_finger_test")
     q_desired = np.radians([10.0, 20.0, 15.0])
     logged = 0

@@ -5,7 +5,7 @@ import pytest
 from sma_mujoco.tasks import finger_grip
 
 from sma_mujoco import finger
-from sma_mujoco.bundle import actuator
+from sma_mujoco.bundle.readout import CurrentLimitWarning
 from sma_mujoco.finger import kinematics, trajectories
 
 OBSERVATIONS = ["joint_angles", "joint_velocities", "bundle_strains", "reference_joint_angles",
@@ -150,7 +150,7 @@ def test_short_episode_with_constant_currents(posture, pace):
 def test_over_limit_currents_are_clamped_and_reported():
     env = finger_grip.load("fully_closed", "fast", settle_s=0.0, hold_s=0.0)
     ts = env.reset()
-    with pytest.warns(actuator.CurrentLimitWarning, match="mcp_bundle"):
+    with pytest.warns(CurrentLimitWarning, match="mcp_bundle"):
         while not ts.last():
             ts = env.step([0.6, 0.2, 0.0])
     assert list(env.physics.clamp_counts()) == [int(round(env.task.cycle.duration_s / 0.0005)), 0, 0]

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sma_mujoco import finger
-from sma_mujoco.bundle import actuator
+from sma_mujoco.bundle.readout import BundleReadout, CurrentLimitWarning, set_currents
 from sma_mujoco.studies import tipforce
 
 POSTURE = "tip_palmar"
@@ -60,10 +60,10 @@ def test_force_comes_from_the_contact():
     rig = tipforce.build_rig(DEFAULT, POSTURE, "distal")
     m = tipforce.measure(DEFAULT, POSTURE, "distal", max_heat_s=3.0)
     data = mujoco.MjData(rig.model)
-    readout = actuator.BundleReadout(rig.model)
+    readout = BundleReadout(rig.model)
     data.qpos[:3] = rig.q_posture_rad
     mujoco.mj_step(rig.model, data, nstep=int(tipforce.SETTLE_S / rig.model.opt.timestep))
-    actuator.set_currents(readout, data, [0.0, 0.0, readout.i_max[2]])
+    set_currents(readout, data, [0.0, 0.0, readout.i_max[2]])
     mujoco.mj_step(rig.model, data, nstep=int(3.0 / rig.model.opt.timestep))
     normal = 0.0
     button = rig.model.geom("load_cell_button").id
@@ -96,10 +96,10 @@ def test_force_is_zero_without_current():
 
 def test_over_limit_current_is_clamped():
     """0.5 A on a 150 µm bundle is clamped to I_max = 0.4 A: warned, counted, same force."""
-    with pytest.warns(actuator.CurrentLimitWarning):
+    with pytest.warns(CurrentLimitWarning):
         over = tipforce.measure(DEFAULT, POSTURE, "intermediate", current_a=0.5, max_heat_s=8.0)
     with warnings.catch_warnings():
-        warnings.simplefilter("error", actuator.CurrentLimitWarning)
+        warnings.simplefilter("error", CurrentLimitWarning)
         at_max = tipforce.measure(DEFAULT, POSTURE, "intermediate", max_heat_s=8.0)
     assert over.clamp_steps > 0 and at_max.clamp_steps == 0
     assert at_max.current_a == pytest.approx(0.4)

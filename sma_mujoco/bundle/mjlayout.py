@@ -1,6 +1,6 @@
 """Byte layout of ``mjModel`` and ``mjData`` from ``mujoco.introspect``.
 
-The SMA actuator callbacks (:mod:`sma_mujoco.bundle.actuator`) receive MuJoCo's raw
+The SMA actuator callbacks (:mod:`sma_mujoco.bundle.callbacks`) receive MuJoCo's raw
 ``const mjModel*`` / ``const mjData*`` and read a few fields through byte
 offsets.  The offsets come from :mod:`mujoco.introspect.structs`, the
 description of every MuJoCo struct that ships with the Python bindings and is

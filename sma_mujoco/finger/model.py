@@ -3,7 +3,7 @@
 ``build_model(FingerParams(...))`` loads the MJCF into an ``MjSpec``, applies the
 sizing parameters (wire counts, gear ratios, pulley radii, bundle length, pin
 friction, return springs, hand orientation), adds one SMA bundle per joint
-(``sma_mujoco.bundle.actuator``) with its palm-module bias spring and its cooling assist
+(``sma_mujoco.bundle.mjcf``) with its palm-module bias spring and its cooling assist
 (:class:`BundleCooling`: none, a heat sink or forced air), and compiles.
 
 Bias springs (docs/model.md §4.5, §9.2) are modelled as **tendon springs**: the module's
@@ -261,14 +261,14 @@ def add_bundles(spec: mujoco.MjSpec, params: FingerParams, actuation: str) -> No
     for j in JOINTS:
         g = params.gear[j]
         if actuation == "sma":
-            from sma_mujoco.bundle import actuator
+            from sma_mujoco.bundle.mjcf import add_bundle
             # actuator length = tendon length / G: bundle travel = tendon travel / G (Table 7-2)
-            actuator.add_bundle(spec, name=f"{j}_bundle", tendon=f"{j}_tendon", wires=params.wires[j],
-                                material=params.material, gear=1.0 / g,
-                                bundle_length_m=params.bundle_length_m, length_sign=+1.0,
-                                rest_stress_pa=params.rest_stress_pa, thermal_dt_s=params.thermal_dt_s,
-                                air_speed_m_s=params.cooling[j].air_speed_m_s,
-                                conductance_w_k=params.cooling[j].conductance_w_k)
+            add_bundle(spec, name=f"{j}_bundle", tendon=f"{j}_tendon", wires=params.wires[j],
+                       material=params.material, gear=1.0 / g,
+                       bundle_length_m=params.bundle_length_m, length_sign=+1.0,
+                       rest_stress_pa=params.rest_stress_pa, thermal_dt_s=params.thermal_dt_s,
+                       air_speed_m_s=params.cooling[j].air_speed_m_s,
+                       conductance_w_k=params.cooling[j].conductance_w_k)
         elif actuation == "motor":
             # ctrl = bundle tension [N] >= 0; gear -1/G: tendon force = -tension / G (shortening).
             act = spec.add_actuator()
@@ -320,11 +320,12 @@ def build_model(params: FingerParams = FingerParams(), *, scene: bool = True,
     add_bundles(spec, params, actuation)
     model = spec.compile()
     if actuation == "sma":
-        from sma_mujoco.bundle import actuator
+        from sma_mujoco.bundle import callbacks
+        from sma_mujoco.bundle.mjcf import finalize
         set_bias_springs(spec, model, params)
         model = spec.compile()
-        actuator.finalize(model)
-        actuator.install()
+        finalize(model)
+        callbacks.install()
     return model
 
 
@@ -381,7 +382,7 @@ class Physics(dm_mujoco.Physics):
 
     Joint, tendon and touch readouts come from the MJCF sensors; the bundle readouts
     (strain, wire temperature, current, power, clamp counters) from
-    :class:`sma_mujoco.bundle.actuator.BundleReadout` on the SMA actuators' state.
+    :class:`sma_mujoco.bundle.readout.BundleReadout` on the SMA actuators' state.
     """
 
     @classmethod
@@ -427,11 +428,11 @@ class Physics(dm_mujoco.Physics):
     # --- SMA bundles (MCP, PIP, DIP order, as added by add_bundles)
     @property
     def bundles(self):
-        """The :class:`~sma_mujoco.bundle.actuator.BundleReadout` of this model (cached)."""
-        from sma_mujoco.bundle import actuator
+        """The :class:`~sma_mujoco.bundle.readout.BundleReadout` of this model (cached)."""
+        from sma_mujoco.bundle.readout import BundleReadout
         readout = getattr(self, "_bundle_readout", None)
         if readout is None or readout.model is not self.model.ptr:
-            readout = actuator.BundleReadout(self.model.ptr)
+            readout = BundleReadout(self.model.ptr)
             self._bundle_readout = readout
         return readout
 

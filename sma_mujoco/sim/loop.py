@@ -38,7 +38,8 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from sma_mujoco.bundle.actuator import BundleReadout, CurrentCheck, Slot
+from sma_mujoco.bundle.params import Slot
+from sma_mujoco.bundle.readout import BundleReadout, CurrentCheck
 from sma_mujoco.sim.trace import Layout, Trace
 
 
@@ -158,7 +159,7 @@ def run(plant: Plant, policy, steps: int, *, substeps: int, hold: int = 1, strai
     state is copied into ``Trace.snapshots`` (row k: before step k).  ``stop(row, trace)``:
     ends the run after that row when true.  ``hook(row, data)``: called after every
     sample.  ``validate(currents) -> currents``: the check of every command before it is
-    written (default :class:`~sma_mujoco.bundle.actuator.CurrentCheck`: a NaN/inf raises, a
+    written (default :class:`~sma_mujoco.bundle.readout.CurrentCheck`: a NaN/inf raises, a
     request outside [0, I_max] warns once; the grip task passes its action check).
     Returns the trace, trimmed to the rows sampled.
     """

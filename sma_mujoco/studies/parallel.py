@@ -13,7 +13,7 @@ Backends:
   ``fork``: MuJoCo's actuator callbacks are process-global and numba/LLVM state is
   not fork-safe in a process that has threads).  The server preloads the
   simulation modules once; each worker then installs the SMA callbacks
-  (:func:`sma_mujoco.bundle.actuator.install`) before its first case;
+  (:func:`sma_mujoco.bundle.callbacks.install`) before its first case;
 * ``"ray"`` — remote tasks on a Ray cluster (``address``) or on a local Ray
   started with ``num_cpus=workers``.  Ray is an optional extra
   (``pip install 'sma_mujoco[ray]'``).
@@ -58,7 +58,7 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 
 BACKENDS = ("local", "ray")
 # Imported once by the forkserver, so that every worker starts with them loaded.
-WORKER_PRELOAD = ("sma_mujoco.studies._worker_signals", "numpy", "mujoco", "sma_mujoco.bundle.actuator",
+WORKER_PRELOAD = ("sma_mujoco.studies._worker_signals", "numpy", "mujoco", "sma_mujoco.bundle.callbacks",
                   "sma_mujoco.studies.rollout")
 
 _worker_ready = False
@@ -94,9 +94,9 @@ def prepare_worker() -> None:
     """Once per process, before simulating: our SMA callbacks as MuJoCo's (process-global)."""
     global _worker_ready
     if not _worker_ready:
-        from sma_mujoco.bundle import actuator
+        from sma_mujoco.bundle import callbacks
 
-        actuator.install()
+        callbacks.install()
         _worker_ready = True
 
 

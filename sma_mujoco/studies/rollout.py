@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit
 
 from sma_mujoco import finger, sim
-from sma_mujoco.bundle.actuator import check_clamps
+from sma_mujoco.bundle.readout import check_clamps
 from sma_mujoco.control import controller as ctl
 from sma_mujoco.control.artifacts import load_bundle_identifications
 from sma_mujoco.control.kinds import KINDS

@@ -61,7 +61,7 @@ import mujoco
 import numpy as np
 
 from sma_mujoco import finger, resources
-from sma_mujoco.bundle import actuator
+from sma_mujoco.bundle.readout import BundleReadout, bundles
 from sma_mujoco.finger import trajectories
 from sma_mujoco.finger.constants import JOINTS, PHALANGES
 from sma_mujoco.io import write_json_atomic
@@ -223,7 +223,7 @@ def build_rig(params: finger.FingerParams, posture: str, phalanx: str) -> Rig:
                                edit_spec=lambda spec: levers.append(add_load_cell(spec, posture, phalanx)))
     lever = levers[0]
     joint = PHALANX_JOINT[phalanx]
-    names = [b.name for b in actuator.bundles(model)]
+    names = [b.name for b in bundles(model)]
     return Rig(model=model, posture=posture, phalanx=phalanx, joint=joint,
                q_posture_rad=np.radians(trajectories.posture(posture).angles_deg), lever_arm_m=lever,
                bundle=names.index(f"{joint}_bundle"),
@@ -303,7 +303,7 @@ def measure(params: finger.FingerParams, posture: str, phalanx: str, *, current_
     rig = build_rig(params, posture, phalanx)
     model = rig.model
     data = mujoco.MjData(model)
-    readout = actuator.BundleReadout(model)
+    readout = BundleReadout(model)
     k = rig.bundle
     amps = float(readout.i_max[k]) if current_a is None else float(current_a)
     plant = Plant(model, data, readout, joints=JOINTS, contacts=("load_cell_touch",))

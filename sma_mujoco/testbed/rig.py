@@ -30,7 +30,9 @@ from typing import Callable
 import mujoco
 import numpy as np
 
-from sma_mujoco.bundle import actuator
+from sma_mujoco.bundle import callbacks
+from sma_mujoco.bundle.mjcf import add_bundle, compile_spec, set_environment
+from sma_mujoco.bundle.readout import BundleReadout
 from sma_mujoco.resources import model_path
 from sma_mujoco.sim.loop import Constant, Plant, Profile
 from sma_mujoco.sim.loop import run as sim_run
@@ -109,10 +111,10 @@ def build(config: RigConfig | None = None, **overrides) -> tuple[mujoco.MjModel,
         blocked.wrap_site("load_cell")
         tendon = "bundle_blocked"
     if cfg.actuation == "sma":
-        actuator.add_bundle(spec, "bundle", tendon=tendon, wires=cfg.wires, material=mat,
-                            bundle_length_m=cfg.bundle_length_m, temp_amb_c=cfg.temp_amb_c,
-                            air_speed_m_s=cfg.air_speed_m_s, conductance_w_k=cfg.conductance_w_k,
-                            analytical_h=cfg.analytical_h)
+        add_bundle(spec, "bundle", tendon=tendon, wires=cfg.wires, material=mat,
+                   bundle_length_m=cfg.bundle_length_m, temp_amb_c=cfg.temp_amb_c,
+                   air_speed_m_s=cfg.air_speed_m_s, conductance_w_k=cfg.conductance_w_k,
+                   analytical_h=cfg.analytical_h)
     else:
         motor = spec.add_actuator()
         motor.name = "bundle"
@@ -124,7 +126,7 @@ def build(config: RigConfig | None = None, **overrides) -> tuple[mujoco.MjModel,
     sensor.type = mujoco.mjtSensor.mjSENS_ACTUATORFRC
     sensor.objtype = mujoco.mjtObj.mjOBJ_ACTUATOR
     sensor.objname = "bundle"
-    return actuator.compile_spec(spec), cfg
+    return compile_spec(spec), cfg
 
 
 class TemperatureWatch:
@@ -167,7 +169,7 @@ class Record:
     strain as a fraction of the bundle length from the zeroed LVDT)."""
 
     trace: Trace
-    readout: actuator.BundleReadout
+    readout: BundleReadout
 
     @property
     def t(self) -> np.ndarray:
@@ -213,10 +215,10 @@ class Testbed:
     __test__ = False  # not a pytest class
 
     def __init__(self, config: RigConfig | None = None, **overrides):
-        actuator.install()
+        callbacks.install()
         self.model, self.config = build(config, **overrides)
         self.data = mujoco.MjData(self.model)
-        self.readout = actuator.BundleReadout(self.model)
+        self.readout = BundleReadout(self.model)
         self.material = get_material(self.config.material)
         self._steps_per_sample = max(1, int(round(1.0 / (SAMPLE_HZ * self.model.opt.timestep))))
         self.strain_zero = 0.0
@@ -252,7 +254,7 @@ class Testbed:
         self.model.body_mass[self.model.body("load").id] = max(load_kg, STILL_LOAD_KG)
 
     def set_air_speed(self, speed_m_s: float) -> None:
-        actuator.set_environment(self.model, self.readout.ids, air_speed_m_s=max(0.0, speed_m_s))
+        set_environment(self.model, self.readout.ids, air_speed_m_s=max(0.0, speed_m_s))
 
     # -- stepping ------------------------------------------------------------
     @property

@@ -130,13 +130,13 @@ class Recorder:
     # ------------------------------------------------------------------ model layout
     def _index_model(self) -> None:
         m = self.model
-        from sma_mujoco.bundle import actuator
+        from sma_mujoco.bundle.readout import BundleReadout
 
         self.body_names = [m.body(b).name or f"body{b}" for b in range(1, m.nbody)]
         self.joints = [j for j in JOINTS if _has(m, mujoco.mjtObj.mjOBJ_JOINT, j)]
         self.qadr = [int(m.jnt_qposadr[m.joint(j).id]) for j in self.joints]
         try:
-            self.bundles = actuator.BundleReadout(m)
+            self.bundles = BundleReadout(m)
         except ValueError:
             self.bundles = None
         # bundle k <-> its tendon and its palm capsule (geom "<joint>_bundle")

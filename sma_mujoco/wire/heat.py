@@ -2,7 +2,7 @@
 
 Eq. 5-1 (per wire):
     I²·R(ξ) = h(ΔT)·A·(T − T∞) + k_c·(T − T∞) + m·ΔH·dξ/dt + m·c_p(ξ)·dT/dt
-The time integration lives in :mod:`sma_mujoco.bundle.actuator` (it is coupled to the
+The time integration lives in :mod:`sma_mujoco.bundle.kernel` (it is coupled to the
 Preisach phase state); this module supplies the constitutive pieces, as numba
 ``njit`` functions so the compiled per-step kernel and Python share one code path.
 

@@ -111,7 +111,7 @@ class Disturbance:
 
     ``None`` keeps the model's value (21 °C still air).  Call it on a finger
     Physics before the episode starts: it sets the bundles' environment
-    (``actuator.set_environment``), which the SMA step reads every step; the
+    (``mjcf.set_environment``), which the SMA step reads every step; the
     wires start at ambient (their state is the excess temperature).
     """
 
@@ -130,7 +130,7 @@ class Disturbance:
         return self.ambient_c is not None or self.air_speed_m_s is not None
 
     def __call__(self, physics) -> None:
-        from sma_mujoco.bundle.actuator import set_environment
+        from sma_mujoco.bundle.mjcf import set_environment
 
         set_environment(physics.model, physics.bundles.ids, self.ambient_c, self.air_speed_m_s)
 
