@@ -153,3 +153,109 @@ def test_an_interrupted_recording_leaves_neither_the_file_nor_a_temporary(tmp_pa
     assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".part")]
     io.remove_open_temporaries()  # what sma-finger does on Ctrl-C / SIGTERM
     assert list(tmp_path.iterdir()) == []
+
+
+# ----------------------------------------------------------------------------- complete or refused
+def _cut(fraction_or_bytes):
+    def damage(b: bytes) -> bytes:
+        n = fraction_or_bytes if isinstance(fraction_or_bytes, int) else int(len(b) * fraction_or_bytes)
+        return b[:n] if n >= 0 else b[:len(b) + n]
+    return damage
+
+
+def _flip(at):
+    def damage(b: bytes) -> bytes:
+        i = at if isinstance(at, int) else int(len(b) * at)
+        out = bytearray(b)
+        out[i] ^= 0xFF
+        return bytes(out)
+    return damage
+
+
+CUTS = [0, 1, 8, 12, 16, 17, 64, 0.05, 0.1, 0.25, 0.4, 0.5, 0.6, 0.75, 0.9, 0.99, -64, -33, -32, -31, -16, -8, -1]
+FLIPS = [8, 0.02, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.97, -40, -24, -8, -1]
+APPENDS = {"a zero byte": b"\0", "a newline": b"\n", "text": b"garbage!" * 8}
+DAMAGES = ([(f"cut at {c}", _cut(c)) for c in CUTS]
+           + [(f"byte {f} flipped", _flip(f)) for f in FLIPS]
+           + [(f"{name} appended", lambda b, extra=extra: b + extra) for name, extra in APPENDS.items()]
+           + [("a copy of itself appended", lambda b: b + b),
+              ("its last 32 bytes repeated", lambda b: b + b[-32:]),
+              ("1 KiB zeroed in the middle", lambda b: b[:len(b) // 2] + bytes(1024) + b[len(b) // 2 + 1024:])])
+
+
+def test_a_complete_recording_reads(small_rrd, tmp_path):
+    path = tmp_path / "complete.rrd"
+    path.write_bytes(small_rrd)
+    counts = replay.sample_counts(path)
+    assert counts and set(counts.values()) == {30}
+
+
+@pytest.mark.parametrize("damage", [d for _, d in DAMAGES], ids=[name for name, _ in DAMAGES])
+def test_a_damaged_recording_is_one_line_naming_it(damage, small_rrd, tmp_path, capsys):
+    from sma_mujoco.cli import main
+
+    path = tmp_path / "damaged.rrd"
+    path.write_bytes(damage(small_rrd))
+    with pytest.raises(replay.NotARecording) as refused:
+        replay.sample_counts(path)
+    assert str(path) in str(refused.value) and "\n" not in str(refused.value)
+    capsys.readouterr()
+    assert main(["replay", "--info", str(path)]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert len(err.splitlines()) == 1 and str(path) in err
+
+
+def test_the_recording_carries_the_digest_of_its_bytes(small_rrd, tmp_path):
+    import hashlib
+
+    path = tmp_path / "r.rrd"
+    path.write_bytes(small_rrd)
+    reader = RrdReader(path)
+    rows = [row for chunk in reader.store().stream().filter(content=f"/__properties/{replay.INTEGRITY}")
+            for row in chunk.to_record_batch().to_pylist()]
+    assert len(rows) == 1
+    covered = rows[0]["bytes"][0]
+    assert 0 < covered < len(small_rrd)
+    assert hashlib.sha256(small_rrd[:covered]).hexdigest() == rows[0]["sha256"][0]
+
+
+def test_a_recording_without_digest_is_checked_by_its_footer_and_stream(tmp_path):
+    """A plain rerun file (no integrity record) reads when complete; cut, it is refused."""
+    import rerun as rr
+
+    path = tmp_path / "plain.rrd"
+    rec = rr.RecordingStream("plain")
+    rec.set_sinks(rr.FileSink(str(path)))
+    rec.send_columns("x", indexes=[rr.TimeColumn(replay.TIMELINE, duration=np.arange(5.0))],
+                     columns=rr.Scalars.columns(scalars=np.arange(5.0)))
+    rec.flush()
+    rec.disconnect()
+    assert replay.sample_counts(path) == {"/x": 5}
+    path.write_bytes(path.read_bytes()[:-20])
+    with pytest.raises(replay.NotARecording, match="no footer"):
+        replay.sample_counts(path)
+
+
+@pytest.mark.slow
+def test_every_flipped_byte_outside_the_integrity_record_is_refused(small_rrd, tmp_path):
+    """A flip at every 31st byte is refused.  The integrity record's own bytes (its message, about
+    1 KiB before the footer) are left out: no digest covers them, rerun decodes them, and a few
+    flips there abort rerun's native reader."""
+    path = tmp_path / "flipped.rrd"
+    path.write_bytes(small_rrd)
+    index = RrdReader(path).store()._chunk_index().to_arrow()
+    entity = index.column("chunk_entity_path").to_pylist().index(f"/__properties/{replay.INTEGRITY}")
+    start = index.column("chunk_byte_offset")[entity].as_py() - 16  # with its message header
+    end = start + 16 + index.column("chunk_byte_size")[entity].as_py()
+    accepted = []
+    for i in range(0, len(small_rrd), 31):
+        if start <= i < end:
+            continue
+        path.write_bytes(_flip(i)(small_rrd))
+        try:
+            replay.sample_counts(path)
+            accepted.append(i)
+        except replay.NotARecording:
+            pass
+    assert accepted == []

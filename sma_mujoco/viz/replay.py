@@ -36,11 +36,19 @@ Samples are buffered and sent as columns (``send_columns``, one call per entity)
 every :data:`FLUSH_EVERY` samples, so recording costs little next to the physics.
 Saving is headless and atomic (:func:`sma_mujoco.io.atomic_path`): rerun writes the
 ``.rrd`` to a temporary file beside the target, renamed onto it by :meth:`Recorder.close`.
+Before the footer the recorder writes the :data:`INTEGRITY` property, the SHA-256 of every
+byte before it.
+
+Reading back (:func:`sample_counts`, ``sma-finger replay``) accepts a recording only complete
+and intact: rerun's footer and manifest present, the digest matching, the whole stream decoded
+and matching the manifest.  Anything else (a file cut short, bytes appended, a byte flipped) is
+:class:`NotARecording`, one line naming the file.
 """
 from __future__ import annotations
 
 import argparse
 import contextlib
+import hashlib
 import os
 import shutil
 import subprocess
@@ -59,6 +67,7 @@ HOT_C = 150.0                 # top of the temperature colour scale [°C]
 ARROW_M_PER_N = 0.002         # contact-force arrows: 2 mm per newton
 TENDON_RADIUS_M = 0.0004
 FLUSH_EVERY = 50
+INTEGRITY = "integrity"       # recording property: SHA-256 of the bytes before it (Recorder.close)
 MIN_INTERVAL_S = 0.01         # at most 100 samples per simulated second
 JOINT_COLORS = {"mcp": (31, 119, 180), "pip": (255, 127, 14), "dip": (44, 160, 44)}
 QUANTITIES = ("joint_angle_deg", "strain_pct", "wire_temp_c", "current_a", "power_w", "tip_force_n")
@@ -107,6 +116,7 @@ class Recorder:
         self._frames: dict[str, list] = defaultdict(list)   # per-sample 3D state until the next flush
         self.samples = 0
         self._closed = False
+        self._part: Path | None = None  # the file sink's temporary
         self.rec = rr.RecordingStream(application_id)
         blueprint = self.blueprint()
         with contextlib.ExitStack() as stack:  # a failure before the end removes the temporary
@@ -116,7 +126,8 @@ class Recorder:
 
                 # rerun's own file sink writes a registered temporary beside the target (removed
                 # if the run is interrupted before close()); close() renames it onto the target
-                sinks.append(rr.FileSink(str(stack.enter_context(atomic_path(self.path, ".part", "recording")))))
+                self._part = Path(stack.enter_context(atomic_path(self.path, ".part", "recording")))
+                sinks.append(rr.FileSink(str(self._part)))
             if spawn:
                 spawn_viewer()
                 sinks.append(rr.GrpcSink())  # the viewer's default address; data is buffered until it is up
@@ -371,10 +382,24 @@ class Recorder:
             return self.path
         self._flush()
         self.rec.flush()
+        self._seal()
         self.rec.disconnect()
         self._closed = True
         self._output.close()  # the .rrd into place
         return self.path
+
+    def _seal(self) -> None:
+        """Log the :data:`INTEGRITY` property: the SHA-256 of every byte written so far.
+
+        rerun checksums only its footer, so a flipped byte in the data would otherwise read as
+        data; the reader (:func:`sample_counts`) checks the digest before decoding the stream.
+        """
+        send_property = getattr(self.rec, "send_property", None)
+        if self._part is None or send_property is None:  # streamed only, or a rerun without properties
+            return
+        written = self._part.stat().st_size  # flush() has put everything logged so far into the file
+        send_property(INTEGRITY, self.rr.AnyValues(sha256=_sha256(self._part, written), bytes=written))
+        self.rec.flush()
 
     def __enter__(self) -> "Recorder":
         return self
@@ -403,24 +428,145 @@ class NotARecording(ValueError):
     """A file that rerun cannot read as a complete ``.rrd``."""
 
 
-def _chunks(path: "str | Path"):
-    """rerun's reader over ``path``; a file it cannot read is :class:`NotARecording`."""
-    from rerun.chunk import RrdReader
+_MANIFEST_COLUMNS = ("chunk_entity_path", "chunk_num_rows", "chunk_is_static", "chunk_byte_offset",
+                     "chunk_byte_size")
 
+
+def _chunks(path: "str | Path") -> list:
+    """Every chunk of the recording in ``path``, read and checked; anything less is :class:`NotARecording`.
+
+    A recording is complete or refused:
+
+    1. rerun's footer and manifest must be there (``RrdReader.store()``, whose CRC rerun checks):
+       a file cut short, or with bytes after the footer, has none;
+    2. the bytes before the :data:`INTEGRITY` property must hash to the digest it holds
+       (:meth:`Recorder.close` writes it): a flipped byte in the data, which rerun's format does
+       not checksum, is refused before rerun decodes it;
+    3. the whole stream is decoded, and its chunks must be the manifest's.
+
+    rerun's warnings are errors here (a footerless file is otherwise read by a scan, with a
+    ``RerunWarning``), and what its reader logs on stderr is dropped (the one line says it).
+    """
     path = Path(path)
     if path.is_dir():
         raise NotARecording(f"{path} is a directory, not a .rrd recording")
     if not path.exists():
         raise FileNotFoundError(f"no recording {path}")
     try:
-        with warnings.catch_warnings():
-            # a file without a footer is read by a whole-file scan: a warning the error below says better
-            warnings.simplefilter("ignore")
-            reader = RrdReader(path)
-        yield from reader.stream()
-    except (RuntimeError, OSError, ValueError) as exc:
-        reason = " ".join(str(exc).split()).split(": ")[-1][:120]
-        raise NotARecording(f"not a valid or complete .rrd: {path} ({reason})") from None
+        with warnings.catch_warnings(), _quiet_stderr():
+            warnings.simplefilter("error", _rerun_warning())
+            return _read_checked(path)
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as exc:  # incl. pyo3's PanicException (a BaseException) from a corrupt payload
+        raise NotARecording(f"not a valid or complete .rrd: {path} ({_reason(exc)})") from None
+
+
+def _read_checked(path: Path) -> list:
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    # rerun versions without store() have no footerless fallback either: their reader raises
+    store = reader.store() if hasattr(reader, "store") else None
+    manifest = _manifest(store)
+    if manifest is not None:
+        _check_integrity(path, store, manifest)
+    chunks = list(reader.stream())
+    if manifest is not None:
+        def key(rows):
+            return sorted(zip(*rows))
+        read = key(([c.entity_path for c in chunks], [c.num_rows for c in chunks],
+                    [c.is_static for c in chunks]))
+        listed = key((manifest["chunk_entity_path"], manifest["chunk_num_rows"], manifest["chunk_is_static"]))
+        if read != listed:
+            raise ValueError(f"its stream holds {len(read)} chunks, not the {len(listed)} its manifest lists")
+    elif store is not None and len(store) != len(chunks):
+        raise ValueError(f"its stream holds {len(chunks)} chunks, not the {len(store)} its manifest lists")
+    return chunks
+
+
+def _manifest(store) -> "dict[str, list] | None":
+    """The manifest's per-chunk columns (rerun ≥ 0.46's chunk index), None where rerun does not offer it."""
+    index = getattr(store, "_chunk_index", None)
+    if index is None:
+        return None
+    batch = index().to_arrow()
+    if not set(_MANIFEST_COLUMNS) <= set(batch.schema.names):
+        return None
+    return {name: batch.column(name).to_pylist() for name in _MANIFEST_COLUMNS}
+
+
+def _check_integrity(path: Path, store, manifest: dict) -> None:
+    """The :data:`INTEGRITY` digest against the bytes it covers (a recording without one: nothing to check)."""
+    entity = f"/__properties/{INTEGRITY}"
+    if entity not in manifest["chunk_entity_path"]:
+        return
+    values = {}
+    for chunk in store.stream().filter(content=entity):
+        for row in chunk.to_record_batch().to_pylist():
+            values.update({k.rsplit(":", 1)[-1]: v for k, v in row.items()})
+    try:
+        digest, covered = str(values["sha256"][0]), int(values["bytes"][0])
+    except (KeyError, IndexError, TypeError, ValueError):
+        raise ValueError("its integrity record is unreadable") from None
+    ends = [o + n for e, o, n in zip(manifest["chunk_entity_path"], manifest["chunk_byte_offset"],
+                                     manifest["chunk_byte_size"]) if e != entity]
+    if covered > path.stat().st_size or max(ends, default=0) > covered:
+        raise ValueError("its integrity record does not cover its data")
+    if _sha256(path, covered) != digest:
+        raise ValueError("its bytes differ from those written (sha256 mismatch)")
+
+
+def _sha256(path: Path, size: int) -> str:
+    """SHA-256 of the first ``size`` bytes of ``path``."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while size > 0:
+            block = fh.read(min(size, 1 << 20))
+            if not block:
+                break
+            h.update(block)
+            size -= len(block)
+    return h.hexdigest()
+
+
+def _rerun_warning() -> type:
+    try:
+        from rerun.error_utils import RerunWarning
+    except ImportError:  # another layout of the package: every warning while reading is an error
+        return Warning
+    return RerunWarning
+
+
+def _reason(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    if "footer" in text and isinstance(exc, Warning):
+        return "no footer: cut short, or bytes after its end"
+    parts = text.split(": ")
+    while len(parts) > 1 and parts[0].startswith("Failed to"):  # rerun's "Failed to read RRD file at …"
+        parts.pop(0)
+    return ": ".join(parts)[:120] or type(exc).__name__
+
+
+@contextlib.contextmanager
+def _quiet_stderr():
+    """File descriptor 2 to /dev/null for the duration (rerun's reader logs there from native code)."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):
+        yield
+        return
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, 2)
+        finally:
+            os.close(devnull)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 
 
 def sample_counts(path: "str | Path") -> dict[str, int]:
