@@ -1,6 +1,7 @@
 <!-- The finger in a scene: floor, lights and a fixed thumb (MuJoCo Menagerie layout:
      the model file has no floor or lights of its own).
-     Open it with:  python -m mujoco.viewer --mjcf models/scene.xml -->
+     Open it in MuJoCo's viewer: run python -m mujoco.viewer and drop this file onto its window
+     (no command-line flag here: XML forbids a double hyphen inside a comment). -->
 <mujoco model="sma_finger_scene">
   <include file="finger.xml"/>
 

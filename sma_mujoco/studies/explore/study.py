@@ -146,7 +146,11 @@ def open_study(cfg: ExploreConfig, storage_url: str, name: str, seed: int, progr
             raise ConfigError(f"{cfg.source}: study {name!r} in {display_url(storage_url)} was made with another "
                               f"config ({_first_difference(stored, cfg.fingerprint())}); resume it with that config, "
                               "or start a new study (--study NAME or another --out)") from None
+        if study.metric_names is None:  # made before the objectives were named
+            study.set_metric_names(list(cfg.study.objectives))
         return study, False
+    # the objectives by name, for Optuna's CLI and optuna-dashboard (else "values_0", "values_1", …)
+    study.set_metric_names(list(cfg.study.objectives))
     study.set_user_attr("config", cfg.fingerprint())
     study.set_user_attr("objectives", list(cfg.study.objectives))
     study.set_user_attr("source", str(cfg.source))
