@@ -50,9 +50,11 @@ import argparse
 import contextlib
 import hashlib
 import os
+import re
 import shutil
 import subprocess
 import sys
+import tempfile
 import warnings
 from collections import defaultdict
 from pathlib import Path
@@ -445,7 +447,7 @@ def _chunks(path: "str | Path") -> list:
     3. the whole stream is decoded, and its chunks must be the manifest's.
 
     rerun's warnings are errors here (a footerless file is otherwise read by a scan, with a
-    ``RerunWarning``), and what its reader logs on stderr is dropped (the one line says it).
+    ``RerunWarning``), and so is what its native reader logs at ERROR level (:func:`_native_errors`).
     """
     path = Path(path)
     if path.is_dir():
@@ -453,7 +455,7 @@ def _chunks(path: "str | Path") -> list:
     if not path.exists():
         raise FileNotFoundError(f"no recording {path}")
     try:
-        with warnings.catch_warnings(), _quiet_stderr():
+        with warnings.catch_warnings(), _native_errors():
             warnings.simplefilter("error", _rerun_warning())
             return _read_checked(path)
     except (KeyboardInterrupt, SystemExit):
@@ -549,24 +551,31 @@ def _reason(exc: BaseException) -> str:
 
 
 @contextlib.contextmanager
-def _quiet_stderr():
-    """File descriptor 2 to /dev/null for the duration (rerun's reader logs there from native code)."""
+def _native_errors():
+    """Capture file descriptor 2 for the duration (rerun's reader logs there from native code) and
+    raise what it logged at ERROR level: some damage (bytes after the footer, on rerun 0.45) it
+    only logs.  Its other lines are dropped: the one line says what matters."""
     try:
         sys.stderr.flush()
         saved = os.dup(2)
-    except (OSError, ValueError):
+    except (OSError, ValueError):  # no usable descriptor 2: nothing to capture
         yield
         return
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
+    with tempfile.TemporaryFile() as log:
         try:
-            os.dup2(devnull, 2)
+            os.dup2(log.fileno(), 2)
+            yield
         finally:
-            os.close(devnull)
-        yield
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
+            os.dup2(saved, 2)
+            os.close(saved)
+        log.seek(0)
+        for line in log.read().decode("utf-8", "replace").splitlines():
+            line = _ANSI.sub("", line)
+            if " ERROR " in line:
+                raise ValueError(line.split(" ERROR ", 1)[1].split(": ", 1)[-1].strip())
+
+
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
 
 
 def sample_counts(path: "str | Path") -> dict[str, int]:
