@@ -239,15 +239,16 @@ def test_a_recording_without_digest_is_checked_by_its_footer_and_stream(tmp_path
 
 @pytest.mark.slow
 def test_every_flipped_byte_outside_the_integrity_record_is_refused(small_rrd, tmp_path):
-    """A flip at every 31st byte is refused.  The integrity record's own bytes (its message, about
-    1 KiB before the footer) are left out: no digest covers them, rerun decodes them, and a few
-    flips there abort rerun's native reader."""
+    """A flip at every 31st byte is refused.  Left out: the integrity record's message (about 1 KiB)
+    and the 16-byte header of the footer's message after it.  No digest covers them; rerun decodes
+    the first (a few flips there abort its native reader) and does not read the second (a flip there
+    changes nothing that is read)."""
     path = tmp_path / "flipped.rrd"
     path.write_bytes(small_rrd)
     index = RrdReader(path).store()._chunk_index().to_arrow()
     entity = index.column("chunk_entity_path").to_pylist().index(f"/__properties/{replay.INTEGRITY}")
     start = index.column("chunk_byte_offset")[entity].as_py() - 16  # with its message header
-    end = start + 16 + index.column("chunk_byte_size")[entity].as_py()
+    end = start + 16 + index.column("chunk_byte_size")[entity].as_py() + 16  # and the footer's header
     accepted = []
     for i in range(0, len(small_rrd), 31):
         if start <= i < end:

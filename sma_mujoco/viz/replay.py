@@ -448,6 +448,11 @@ def _chunks(path: "str | Path") -> list:
 
     rerun's warnings are errors here (a footerless file is otherwise read by a scan, with a
     ``RerunWarning``), and so is what its native reader logs at ERROR level (:func:`_native_errors`).
+
+    Not covered by the digest: the integrity record's own message (about 1 KiB) and the 16-byte
+    header of the footer's message after it (rerun finds the footer from its trailer).  A flipped
+    byte there is refused by rerun's decoding, or changes nothing that is read, or, for a few
+    positions in the record, panics rerun's native reader, which aborts the process (0.46.1).
     """
     path = Path(path)
     if path.is_dir():
@@ -468,8 +473,7 @@ def _read_checked(path: Path) -> list:
     from rerun.chunk import RrdReader
 
     reader = RrdReader(path)
-    # rerun versions without store() have no footerless fallback either: their reader raises
-    store = reader.store() if hasattr(reader, "store") else None
+    store = reader.store() if hasattr(reader, "store") else None  # a rerun without it: the stream only
     manifest = _manifest(store)
     if manifest is not None:
         _check_integrity(path, store, manifest)
@@ -488,7 +492,7 @@ def _read_checked(path: Path) -> list:
 
 
 def _manifest(store) -> "dict[str, list] | None":
-    """The manifest's per-chunk columns (rerun ≥ 0.46's chunk index), None where rerun does not offer it."""
+    """The manifest's per-chunk columns (rerun's chunk index, 0.41–0.46), None where this rerun has none."""
     index = getattr(store, "_chunk_index", None)
     if index is None:
         return None
