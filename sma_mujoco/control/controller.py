@@ -323,7 +323,11 @@ class Controller:
 
     uses_heat_expected = True  # the simulation loop passes the reference's heat_expected
 
-    def __init__(self, identifications: list[Identification], kind: str = "apid", options: ControllerOptions | None = None):
+    def __init__(self, identifications: list[Identification], kind: str = "apid", options: ControllerOptions | None = None,
+                 *, streams=None):
+        """``streams``: the noise stream of each bundle (default: its index); a controller batched
+        over N fingers passes ``[0, 1, 2] * N`` so that each finger sees the noise one
+        controller of its own would draw."""
         if kind not in KINDS:
             raise ValueError(f"unknown controller kind {kind!r}; valid: {list(KINDS)}")
         identifications = list(identifications)
@@ -336,6 +340,9 @@ class Controller:
         self.identifications = identifications
         self.kind = kind
         self.batch = B = len(identifications)
+        self._streams = list(range(B)) if streams is None else [int(k) for k in streams]
+        if len(self._streams) != B:
+            raise ValueError(f"streams: one per bundle ({B}), got {len(self._streams)}")
         self.options = o = options or ControllerOptions()
         self.dt = 1.0 / o.rate_hz
         self._kind_code = _KIND_CODE[kind]
@@ -449,7 +456,7 @@ class Controller:
         self._heat[:] = False
         self._t_next = -math.inf
         # one independent, reproducible stream per bundle
-        self._rngs = [np.random.default_rng([self.options.seed, b]) for b in range(self.batch)]
+        self._rngs = [np.random.default_rng([self.options.seed, k]) for k in self._streams]
         self._counters[:] = (self._noise.shape[1], 0)  # noise block used up: refill on the first noisy call
 
     # -- readouts ------------------------------------------------------------

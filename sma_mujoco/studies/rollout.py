@@ -208,6 +208,75 @@ def run_episode(posture: str, pace: str, controller: str = "apid", *, seed: int 
                      cycle_end_s=float(task.cycle.duration_s)), task.cycle
 
 
+def _layout_key(model) -> tuple:
+    """Plants of equal key share one MjData layout (a grip object adds a geom)."""
+    import mujoco
+
+    return (mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_INTEGRATION), model.nu, model.ngeom, model.nbody,
+            model.nsensordata, model.opt.timestep)
+
+
+def run_episodes(cases: list[tuple[str, str]], controller: str = "apid", *, seed: int = 0,
+                 params: finger.FingerParams = finger.FingerParams(), options: ctl.ControllerOptions | None = None,
+                 identifications=None, threads: int | None = None, release_tail_s: float = RELEASE_TAIL_S,
+                 on_done: Callable[[int, GripTrace, "trajectories.GripCycle"], None] | None = None,
+                 **task_kwargs) -> list:
+    """The grip cycles of ``cases`` ((posture, pace) pairs) at once, on the batch engine
+    (:func:`sma_mujoco.sim.batch.run_batch`, ``threads`` threads): per case what
+    :func:`run_episode` returns, bit for bit — the same task environment, reset, reference,
+    release tail and early stop; one controller batched over every bundle of every finger.
+    Cases whose finger models differ in layout (the fist has no grip object) run in separate
+    batches.  ``on_done(i, trace, cycle)`` as each case finishes; interrupted (Ctrl-C), the
+    exception propagates after the finished cases were passed to ``on_done``.  Returns one
+    ``(GripTrace, GripCycle)`` per case."""
+    from sma_mujoco.sim.batch import run_batch
+    from sma_mujoco.tasks import finger_grip
+
+    if not release_tail_s >= 0:
+        raise ValueError(f"release_tail_s must be ≥ 0, got {release_tail_s!r}")
+    identifications = list(identifications if identifications is not None else load_bundle_identifications(params))
+    envs = [finger_grip.load(p, s, params=params, random=seed, **task_kwargs) for p, s in cases]
+    groups: dict[tuple, list[int]] = {}
+    for i, env in enumerate(envs):
+        env.reset()
+        groups.setdefault(_layout_key(env.physics.model.ptr), []).append(i)
+    results: list = [None] * len(cases)
+    for members in groups.values():
+        plants, steps, refs, heats, stops, samples = [], [], [], [], [], []
+        for i in members:
+            env = envs[i]
+            t_ctrl, dt_ctrl, n_sub, n_cycle = control_instants(env, release_tail_s)
+            ref = env.task.reference(t_ctrl)
+            plants.append(sim.finger_plant(env.physics))
+            steps.append(t_ctrl.size)
+            refs.append(np.ascontiguousarray(ref.strains))
+            heats.append(np.ascontiguousarray(ref.heat_expected))
+            stops.append(_OpenAfter(n_cycle, math.radians(OPEN_TOL_DEG)))
+            t_sample = t_ctrl + dt_ctrl
+            ref_at_sample = env.task.reference(t_sample)
+            samples.append((t_sample, np.degrees(ref_at_sample.joint_angles), ref_at_sample.strains * 100))
+        nb = len(identifications)
+        policy = ctl.Controller(identifications * len(members), controller, options or ctl.ControllerOptions(seed=seed),
+                                streams=list(range(nb)) * len(members))
+        policy.reset()
+
+        def finished(k: int, trace: Trace, members=members, samples=samples) -> None:
+            i = members[k]
+            env = envs[i]
+            check_clamps(env.physics.bundles, env.physics.data.ptr)
+            t_sample, q_ref_deg, strain_ref_pct = samples[k]
+            n = trace.steps
+            grip = GripTrace(trace=trace, t=t_sample[:n], q_ref_deg=q_ref_deg[:n], strain_ref_pct=strain_ref_pct[:n],
+                             cycle_end_s=float(env.task.cycle.duration_s))
+            results[i] = (grip, env.task.cycle)
+            if on_done is not None:
+                on_done(i, grip, env.task.cycle)
+
+        run_batch(plants, policy, steps, substeps=n_sub, strain_ref=refs, heat_expected=heats, stop=stops,
+                  threads=threads, on_finish=finished)
+    return results
+
+
 def summarize(trace: GripTrace, cycle, posture: str, pace: str, controller: str) -> dict:
     """The rollout row of the JSON, measured from the trace (per phase; ``docs/model.md`` §10)."""
     b = cycle.boundaries_s  # settle, form, hold, release, end
@@ -251,17 +320,23 @@ def annotate_limits(row: dict, cycles: list[dict]) -> dict:
 
 def _one_of_many(k, n, p, s, path, controller, seed, params, identifications, plots_dir, progress, bar, options=None,
                  task_kwargs=None) -> dict:
-    """One case of :func:`run_many`: the episode, its row, its plot and progress line."""
+    """One case of :func:`run_many` on the one-finger loop (a recorded case): the episode, its row."""
     if bar is not None:
         bar.working_on(f"{p} {s}")
     t0 = time.perf_counter()
     trace, cycle = run_episode(p, s, controller, seed=seed, params=params, identifications=identifications, rrd_path=path,
                                options=options, **(task_kwargs or {}))
+    return _row_of(k, n, p, s, trace, cycle, path, controller, params, plots_dir, progress, bar,
+                   time.perf_counter() - t0)
+
+
+def _row_of(k, n, p, s, trace, cycle, path, controller, params, plots_dir, progress, bar, wall_s) -> dict:
+    """A finished case of :func:`run_many`: its row, its plot and progress line."""
     row = summarize(trace, cycle, p, s, controller)
     row.update(wire_temperature_check(row["max_wire_temp_c"], params.material))
     if path is not None:
         row["rrd"] = str(path)
-    row["wall_s"] = time.perf_counter() - t0
+    row["wall_s"] = wall_s
     if plots_dir is not None:
         from sma_mujoco.viz import plots
         plots.grip_cycle(trace, cycle, f"{p} / {s} / {controller}", Path(plots_dir) / f"grip_{p}_{s}_{controller}.png")
@@ -299,7 +374,7 @@ def run_many(postures: Iterable[str], paces: Iterable[str], controller: str = "a
              params: finger.FingerParams = finger.FingerParams(), rrd: "str | Path | None" = None,
              plots_dir: Path | None = None, progress: Callable[[str], None] | None = None, bar=None,
              with_limits: bool = True, options: ctl.ControllerOptions | None = None, identifications=None,
-             **task_kwargs) -> dict:
+             threads: int | None = None, **task_kwargs) -> dict:
     """All posture × pace combinations; returns ``{"rollouts": [...]}`` (and ``"limits"``).
 
     ``rrd``: record to this .rrd (one case) or to ``<stem>_<posture>_<pace>.rrd`` beside it (several).
@@ -308,6 +383,9 @@ def run_many(postures: Iterable[str], paces: Iterable[str], controller: str = "a
     models (MCP, PIP, DIP), given explicitly; default: the shipped ones for the design's wire
     counts (:func:`load_bundle_identifications`).  Interrupted (Ctrl-C), it returns what finished, with
     ``"interrupted": true`` and the ``"unfinished"`` cases; the caller decides what to do with them.
+    The cases run at once on the batch engine (:func:`run_episodes`, ``threads`` threads; the
+    rows are those of one-at-a-time rollouts); a recorded case (``rrd``) runs on the one-finger
+    loop, whose per-sample hook writes the recording.
     """
     cases = [(p, s) for p in postures for s in paces]
     identifications = identifications if identifications is not None else load_bundle_identifications(params)
@@ -321,20 +399,43 @@ def run_many(postures: Iterable[str], paces: Iterable[str], controller: str = "a
             if progress:
                 progress("physical limits of the design (bang-bang formation, natural release)")
             lim = limits.cached(params, identifications)
-        for k, ((p, s), path) in enumerate(zip(cases, paths), 1):
-            rows.append(_one_of_many(k, len(cases), p, s, path, controller, seed, params, identifications, plots_dir,
-                                     progress, bar, options, task_kwargs))
+        done: dict[int, dict] = {}
+
+        def keep(i: int, row: dict) -> None:
             if lim is not None:
-                annotate_limits(rows[-1], lim["cycles"])
+                annotate_limits(row, lim["cycles"])
+            done[i] = row
+
+        recorded = [i for i, path in enumerate(paths) if path is not None]
+        batched = [i for i, path in enumerate(paths) if path is None]
+        for i in recorded:
+            (p, s), path = cases[i], paths[i]
+            keep(i, _one_of_many(len(done) + 1, len(cases), p, s, path, controller, seed, params, identifications,
+                                 plots_dir, progress, bar, options, task_kwargs))
+        if batched:
+            if bar is not None:
+                bar.working_on(f"{len(batched)} grip cycle(s) at once")
+            t0 = time.perf_counter()
+
+            def finished(k: int, trace: GripTrace, cycle) -> None:
+                i = batched[k]
+                p, s = cases[i]
+                keep(i, _row_of(len(done) + 1, len(cases), p, s, trace, cycle, None, controller, params, plots_dir,
+                                progress, bar, time.perf_counter() - t0))
+
+            run_episodes([cases[i] for i in batched], controller, seed=seed, params=params, options=options,
+                         identifications=identifications, threads=threads, on_done=finished, **task_kwargs)
     except KeyboardInterrupt as exc:
         from sma_mujoco import interrupts
 
         interrupts.acknowledge()
-        left = [f"{a}/{b}" for a, b in cases[len(rows):]]
+        rows = [done[i] for i in sorted(done)]
+        left = [f"{a}/{b}" for i, (a, b) in enumerate(cases) if i not in done]
         out = {"rollouts": rows, "interrupted": True, "unfinished": left, "signal": getattr(exc, "signum", 2)}
         if lim is not None:
             out["limits"] = lim
         return out
+    rows = [done[i] for i in sorted(done)]
     out = {"rollouts": rows}
     if lim is not None:
         out["limits"] = lim
