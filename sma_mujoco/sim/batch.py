@@ -39,7 +39,7 @@ import numpy as np
 from mujoco import batch as mjbatch
 from numba import njit
 
-from sma_mujoco.bundle.actuator import Slot
+from sma_mujoco.bundle.params import Slot
 from sma_mujoco.sim.loop import Plant, _bundle_params, _sample
 from sma_mujoco.sim.trace import Layout, Trace
 
