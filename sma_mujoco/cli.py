@@ -68,7 +68,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     _progress(f"grip cycles: all postures x paces under a-PID -> {out}")
     rrd = out / "grip_cylindrical_medium.rrd"
     result = rollout.run_many(trajectories.posture_names(), trajectories.pace_names(), "apid",
-                              plots_dir=out / "plots", progress=_progress)
+                              plots_dir=out / "plots", progress=_progress, threads=args.threads)
     if result.get("interrupted"):
         signum = result.pop("signal", signal.SIGINT)
         write_json_atomic(out / "rollouts.json", result)
@@ -117,6 +117,23 @@ def _int_at_least(text: str, lo: int) -> int:
     if value < lo:
         raise argparse.ArgumentTypeError(f"must be {'positive' if lo == 1 else f'>= {lo}'}, got {value}")
     return value
+
+
+def thread_count(text: str) -> int:
+    """argparse type: threads of a batch, 1 … 4 × the CPUs (``sma_mujoco.sim.batch.check_threads``)."""
+    import os
+
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    value = _int_at_least(text, 1)
+    if value > 4 * cpus:
+        raise argparse.ArgumentTypeError(f"must be in 1..{4 * cpus} (at most 4 x the {cpus} CPUs here), got {value}")
+    return value
+
+
+def add_threads_arg(p) -> None:
+    """``--threads N``: the batch engine's threads (default: every CPU)."""
+    p.add_argument("--threads", type=thread_count, default=None, metavar="N",
+                   help="threads stepping the grip cycles at once (mujoco.batch; default: every CPU here)")
 
 
 def int_range(lo: int, hi: int):
@@ -171,6 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs", metavar="DIR", help="output root (default: runs)")
     p.add_argument("--characterize", action="store_true",
                    help="also run the test-bed characterisation (adds about a minute)")
+    add_threads_arg(p)
     p.set_defaults(func=cmd_demo)
 
     for register in _extensions():

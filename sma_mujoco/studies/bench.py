@@ -15,7 +15,12 @@ cylindrical, fast, 0.5 ms step):
   (commit + output; inverse from a memory with a few extrema), amortised over
   many calls in a compiled loop;
 * ``batch`` — N grip cycles sequentially, then with the parallel runner on all
-  cores, results checked bit-identical.
+  cores, results checked bit-identical;
+* ``fingers`` — the batch engine (:func:`sma_mujoco.sim.batch.run_batch`): for each batch
+  size, the closed loop over that many copies of the cycle against bare MuJoCo stepping the
+  same batch of motor models with the recorded tensions (``Batch.rollout``, native) on the
+  same threads, per physics step of one finger; ``thread_speedup`` = every thread vs one at
+  the largest batch; ``identical_to_loop``: the batched cycle equals the one-finger loop's.
 
 Every figure is the median of ``repeats``; nothing here is asserted against a
 time (tests only smoke-run it).
@@ -172,6 +177,72 @@ def batch_figures(n: int, workers: int | None, posture: str, pace: str) -> dict:
             "speedup": t_seq / t_par, "bit_identical": bool(identical)}
 
 
+class _BareBatch:
+    """The motor model replaying the recorded tensions in a ``mujoco.batch.Batch`` of nsim."""
+
+    def __init__(self, bare: _BareReplay, nsim: int, threads: int):
+        from mujoco import batch as mjbatch
+
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(bare.model, spec))
+        mujoco.mj_setState(bare.model, bare.data, bare.state0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        mujoco.mj_getState(bare.model, bare.data, state, spec)
+        self.batch = mjbatch.Batch(bare.model, nsim, threads)
+        self.state0 = np.broadcast_to(state, (nsim, state.size)).copy()
+        self.control = np.ascontiguousarray(np.broadcast_to(bare.control[0], (nsim, *bare.control.shape[1:])))
+        self.nstep = self.control.shape[1]
+        self.out = None
+        self.step_us()  # warm-up (the record buffers are allocated once)
+
+    def step_us(self) -> float:
+        """Wall time per physics step of one simulation."""
+        self.batch.state[:] = self.state0
+        t0 = time.perf_counter()
+        self.out = self.batch.rollout(self.nstep, self.control, record=(mujoco.mjtState.mjSTATE_TIME,), out=self.out)
+        return (time.perf_counter() - t0) / (self.nstep * self.batch.nsim) * 1e6
+
+
+def _closed_batch_us(posture: str, pace: str, identifications, nsim: int, threads: int):
+    """Loop time per physics step of one finger, ``nsim`` copies of the cycle on the batch engine; the traces."""
+    from sma_mujoco.tasks import finger_grip
+
+    done = rollout.run_episodes([(posture, pace)] * nsim, identifications=identifications, threads=threads,
+                                release_tail_s=0.0)
+    traces = [t for t, _cycle in done]
+    n_sub = int(round(finger_grip.CONTROL_TIMESTEP_S / 0.0005))
+    wall = max(t.loop_wall_s for t in traces)
+    return wall / (len(traces[0].t) * n_sub * nsim) * 1e6, traces
+
+
+def fingers_figures(nsims, threads: int, posture: str, pace: str, repeats: int, bare: _BareReplay,
+                    identifications, say=lambda _m: None) -> dict:
+    """The batch engine against bare MuJoCo, per batch size (module docstring)."""
+    ratios, sma_us, bare_us = [], [], []
+    single, _ = rollout.run_episode(posture, pace, "apid", identifications=identifications, release_tail_s=0.0)
+    identical = True
+    for nsim in nsims:
+        say(f"fingers: {nsim} at once on {threads} thread(s)")
+        bb = _BareBatch(bare, nsim, threads)
+        _closed_batch_us(posture, pace, identifications, nsim, threads)  # warm-up
+        r, s_us, b_us = [], [], []
+        for _ in range(repeats):
+            cl, traces = _closed_batch_us(posture, pace, identifications, nsim, threads)
+            bu = bb.step_us()
+            r.append(cl / bu)
+            s_us.append(cl)
+            b_us.append(bu)
+            identical &= all(np.array_equal(single.trace.buffer, t.trace.buffer, equal_nan=True) for t in traces)
+        ratios.append(statistics.median(r))
+        sma_us.append(statistics.median(s_us))
+        bare_us.append(statistics.median(b_us))
+    big = max(nsims)
+    say(f"fingers: {big} at once on 1 thread (thread speedup)")
+    one = statistics.median(_closed_batch_us(posture, pace, identifications, big, 1)[0] for _ in range(max(1, repeats // 2)))
+    return {"nsim": list(nsims), "overhead_ratio": ratios, "sma_step_us": sma_us, "bare_step_us": bare_us,
+            "threads": threads, "thread_speedup": one / sma_us[nsims.index(big)],
+            "identical_to_loop": bool(identical)}
+
+
 def _strip(row: dict) -> dict:
     from sma_mujoco.io import jsonable  # NaN → None, so that equal NaNs compare equal
     return jsonable({k: v for k, v in row.items() if k not in ("wall_s", "worker")})
@@ -186,7 +257,7 @@ def _batch_case(case: dict) -> dict:
 
 
 def run_bench(posture: str = "cylindrical", pace: str = "fast", repeats: int = 7, batch: int = 16,
-              workers: int | None = None, progress=None) -> dict:
+              workers: int | None = None, progress=None, fingers=(1, 8, 32), threads: int | None = None) -> dict:
     """All figures; the closed loop and the bare replay alternate within each repeat,
     and the ratio is the median of the per-repeat ratios (robust to load drifts)."""
     say = progress or (lambda _m: None)
@@ -212,6 +283,11 @@ def run_bench(posture: str = "cylindrical", pace: str = "fast", repeats: int = 7
            "overhead_ratio": statistics.median(ratios),
            "realtime_factor": bare.model.opt.timestep * 1e6 / sma_us,
            "preisach_forward_us": fwd_us, "preisach_inverse_us": inv_us}
+    if fingers:
+        from sma_mujoco.sim.batch import check_threads
+
+        out["fingers"] = fingers_figures(sorted(set(fingers)), check_threads(threads), posture, pace, repeats, bare,
+                                         identifications, say)
     if batch > 0:
         say(f"batch: {batch} grip cycles sequential vs parallel")
         out["batch"] = batch_figures(batch, workers, posture, pace)
@@ -227,6 +303,14 @@ def format_table(r: dict) -> str:
              f"  real-time factor of the full loop      {r['realtime_factor']:9.1f} x",
              f"  Preisach forward, one call             {r['preisach_forward_us']:9.3f} us   (target <= 2)",
              f"  Preisach inverse, one call             {r['preisach_inverse_us']:9.3f} us   (target <= 2)"]
+    f = r.get("fingers")
+    if f:
+        lines.append(f"  batch engine ({f['threads']} threads; per physics step of one finger), "
+                     f"identical to the one-finger loop: {f['identical_to_loop']}")
+        for n, ratio, su, bu in zip(f["nsim"], f["overhead_ratio"], f["sma_step_us"], f["bare_step_us"]):
+            lines.append(f"    {n:4d} fingers: closed loop {su:8.2f} us, bare {bu:8.2f} us, ratio {ratio:6.3f}")
+        lines.append(f"    thread speedup at {max(f['nsim'])} fingers: {f['thread_speedup']:.2f} "
+                     f"(target >= 1.7 on 2 cores; ratio target <= 1.10 at >= 32 fingers)")
     b = r.get("batch")
     if b:
         lines += [f"  batch: {b['rollouts']} cycles, sequential {b['sequential_s']:.2f} s, "
@@ -236,7 +320,7 @@ def format_table(r: dict) -> str:
 
 
 def add_cli(sub) -> None:
-    from sma_mujoco.cli import nonnegative_int, positive_int
+    from sma_mujoco.cli import add_threads_arg, nonnegative_int, positive_int
 
     postures, paces = finger_postures(), finger_paces()
     p = sub.add_parser("bench", help="benchmark the closed loop against bare MuJoCo",
@@ -249,6 +333,9 @@ def add_cli(sub) -> None:
     p.add_argument("--posture", default="cylindrical", choices=postures,
                    help="grip posture of the benchmarked cycle (default cylindrical)")
     p.add_argument("--pace", default="fast", choices=paces, help="pace of the benchmarked cycle (default fast)")
+    p.add_argument("--fingers", default="1,8,32", metavar="N,N,...",
+                   help="batch sizes of the batch-engine figure (comma-separated; '' or 0: skip; default 1,8,32)")
+    add_threads_arg(p)
     p.set_defaults(func=cmd_bench)
 
 
@@ -267,15 +354,32 @@ def cmd_bench(args) -> int:
     from sma_mujoco.io import check_output_file, write_json_atomic
 
     check_output_file(args.json, "--json")
+    fingers = _batch_sizes(args.fingers)
     interrupts.set_hint("nothing was written (a benchmark has no partial result)")
-    stages = 2 + args.repeats + (1 if args.batch > 0 else 0)
+    stages = 2 + args.repeats + (1 if args.batch > 0 else 0) + (len(fingers) + 1 if fingers else 0)
     with progress.Progress(stages, "bench", "stages") as bar:
         st = progress.Stages(bar)
         result = run_bench(args.posture, args.pace, repeats=args.repeats, batch=args.batch, workers=args.workers,
-                           progress=st)
+                           progress=st, fingers=fingers, threads=args.threads)
         st.finish()
     print(format_table(result))
     if args.json:
         write_json_atomic(args.json, result)
         print(f"wrote {args.json}")
     return 0
+
+
+def _batch_sizes(text: str) -> list[int]:
+    """``--fingers``: comma-separated batch sizes 1 … 1024; '' or '0' skips the figure."""
+    if text.strip() in ("", "0"):
+        return []
+    out = []
+    for item in text.split(","):
+        try:
+            n = int(item)
+        except ValueError:
+            raise ValueError(f"--fingers: expected comma-separated integers, got {item.strip()!r}") from None
+        if not 1 <= n <= 1024:
+            raise ValueError(f"--fingers: each batch size must be in 1..1024, got {n}")
+        out.append(n)
+    return sorted(set(out))

@@ -491,7 +491,10 @@ def add_cli(sub) -> None:
                    help="skip judging the cycles against the physical limits (saves ~20 s)")
     p.add_argument("--json", metavar="PATH", help="write the rollout table as JSON (atomically)")
     p.add_argument("--plots", metavar="DIR", help="write one PNG per grip cycle (angles, strains, temperatures, currents)")
-    p.add_argument("--rrd", metavar="PATH", help="record the rollouts to a rerun .rrd file")
+    p.add_argument("--rrd", metavar="PATH", help="record the rollouts to a rerun .rrd file (recorded cycles run "
+                                                  "one at a time)")
+    from sma_mujoco.cli import add_threads_arg
+    add_threads_arg(p)
     p.set_defaults(func=cmd_rollout)
 
 
@@ -514,7 +517,8 @@ def cmd_rollout(args) -> int:
     with progress.Progress(len(postures) * len(paces), "rollout", "grip cycles") as bar:
         result = run_many(postures, paces, args.controller, seed=args.seed, rrd=args.rrd,
                           plots_dir=Path(args.plots) if args.plots else None, progress=bar.say, bar=bar,
-                          with_limits=not args.no_limits, options=options, init_noise_deg=args.init_noise_deg)
+                          with_limits=not args.no_limits, options=options, init_noise_deg=args.init_noise_deg,
+                          threads=args.threads)
     interrupted = result.pop("interrupted", False)
     unfinished = result.pop("unfinished", [])
     signum = result.pop("signal", 2)
