@@ -7,7 +7,7 @@
   ``tip_force_safe_n`` are the distal phalanx's blocked and fatigue-safe (172 MPa)
   forces at the cylindrical grip; ``power_w`` is the benchmark's ``total_power_w``:
   each bundle's largest steady I²R at I_max plus the fans of its cooling assist;
-* the **grip cycles** (:func:`sma_mujoco.studies.rollout.run_episode`, the design's controller
+* the **grip cycles** (:func:`sma_mujoco.studies.rollout.run_episodes`, all at once; the design's controller
   variant) for ``evaluation.postures`` at ``evaluation.pace`` (default: the four
   postures, fast): ``formation_fast_s`` and ``release_lag_s`` are the worst over the
   postures; a posture never formed (or never reopened within the release tail) counts
@@ -222,10 +222,14 @@ def evaluate(design: Design, evaluation: Evaluation, constraints: Constraints, m
     verdict = distal[VERDICT_POSTURE]
 
     cycles = {}
-    for p in evaluation.postures:
-        trace, cycle = rollout.run_episode(p, evaluation.pace, design.controller, params=params, identifications=identifications,
-                                           options=ControllerOptions(seed=0), settle_s=evaluation.settle_s,
-                                           hold_s=evaluation.hold_s, release_tail_s=evaluation.release_tail_s)
+    postures = list(evaluation.postures)
+    # every posture's grip cycle at once on the batch engine (identical to one at a time); one
+    # thread: the explorer's parallelism is its workers
+    done = rollout.run_episodes([(p, evaluation.pace) for p in postures], design.controller, params=params,
+                                identifications=identifications, options=ControllerOptions(seed=0), threads=1,
+                                settle_s=evaluation.settle_s, hold_s=evaluation.hold_s,
+                                release_tail_s=evaluation.release_tail_s)
+    for p, (trace, cycle) in zip(postures, done):
         row = rollout.summarize(trace, cycle, p, evaluation.pace, design.controller)
         cycles[p] = {"formation_time_s": row["formation_time_s"], "release_lag_s": row["release_lag_s"],
                      "max_wire_temp_c": row["max_wire_temp_c"], "energy_j": row["energy_j"],
