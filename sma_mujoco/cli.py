@@ -11,6 +11,7 @@ import warnings
 from pathlib import Path
 
 from sma_mujoco import interrupts, progress
+from sma_mujoco.constants import DEFAULT_MATERIAL_NAME
 from sma_mujoco.io import check_output_dir, check_output_file, write_json_atomic
 
 
@@ -57,27 +58,31 @@ def _warn_overheating(report: dict) -> None:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """The main job on built-in defaults; writes everything under OUT/<timestamp>/."""
-    from sma_mujoco.finger import trajectories
+    from sma_mujoco.control.artifacts import CACHE_DIR, load_bundle_identifications
+    from sma_mujoco.finger import FingerParams, trajectories
     from sma_mujoco.studies import rollout, tipforce
 
     check_output_dir(args.out, "--out")
+    params = FingerParams(material=args.material)
     t0 = time.perf_counter()
     out = Path(args.out) / time.strftime("%Y%m%d-%H%M%S")
     out.mkdir(parents=True, exist_ok=True)
     interrupts.set_hint(f"what finished is in {out}")
     _progress(f"grip cycles: all postures x paces under a-PID -> {out}")
     rrd = out / "grip_cylindrical_medium.rrd"
-    result = rollout.run_many(trajectories.posture_names(), trajectories.pace_names(), "apid",
-                              plots_dir=out / "plots", progress=_progress)
+    identifications = load_bundle_identifications(params, CACHE_DIR, make_missing=True, progress=_progress)
+    result = rollout.run_many(trajectories.posture_names(), trajectories.pace_names(), "apid", params=params,
+                              identifications=identifications, plots_dir=out / "plots", progress=_progress)
     if result.get("interrupted"):
         signum = result.pop("signal", signal.SIGINT)
         write_json_atomic(out / "rollouts.json", result)
         interrupts.set_hint(f"the {len(result['rollouts'])} finished grip cycle(s) are in {out / 'rollouts.json'}")
         raise interrupts.Interrupted(signum)
     write_json_atomic(out / "rollouts.json", result)
-    rollout.run_episode("cylindrical", "medium", "apid", rrd_path=rrd)
+    rollout.run_episode("cylindrical", "medium", "apid", params=params, identifications=identifications,
+                        rrd_path=rrd)
     _progress("tip-force benchmark")
-    tips = tipforce.run_benchmark(progress=_progress)
+    tips = tipforce.run_benchmark(progress=_progress, base=params)
     write_json_atomic(out / "tipforce.json", tips)
     if args.characterize:
         ns = argparse.Namespace(json=str(out / "characterization.json"), plots=str(out / "plots"))
@@ -130,6 +135,25 @@ def int_range(lo: int, hi: int):
     return parse
 
 
+def material_arg(text: str):
+    """argparse type of ``--material``: a preset name or a TOML file of overrides, parsed here
+    into a :class:`~sma_mujoco.wire.materials.WireMaterial` (errors name the file and the key)."""
+    from sma_mujoco.wire.materials import parse_material
+
+    try:
+        return parse_material(text, where="--material")
+    except (ValueError, OSError) as exc:
+        raise argparse.ArgumentTypeError(" ".join(str(exc).split())) from None
+
+
+def add_material_argument(parser: argparse.ArgumentParser, what: str = "every bundle's wire",
+                          default: str | None = DEFAULT_MATERIAL_NAME) -> None:
+    """``--material NAME|FILE.toml`` (default: the 150 µm preset)."""
+    parser.add_argument("--material", type=material_arg, default=default, metavar="NAME|FILE.toml",
+                        help=f"{what}: a preset (150um, 300um) or a TOML file of overrides (pydoc "
+                             f"sma_mujoco.wire.materials)" + (f"; default {default}" if default else ""))
+
+
 def name_list(text: str, valid, what: str, option: str) -> list[str]:
     """A comma-separated list of names from ``valid``, or ``all`` (every one, in ``valid``'s order);
     an empty list or an unknown name is a ``ValueError`` that names ``option``."""
@@ -170,7 +194,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "OUT/<timestamp>/.")
     p.add_argument("--out", default="runs", metavar="DIR", help="output root (default: runs)")
     p.add_argument("--characterize", action="store_true",
-                   help="also run the test-bed characterisation (adds about a minute)")
+                   help="also run the test-bed characterisation (adds about a minute; the study's presets)")
+    add_material_argument(p)
     p.set_defaults(func=cmd_demo)
 
     for register in _extensions():

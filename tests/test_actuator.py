@@ -100,8 +100,8 @@ def test_bad_bundle_parameters():
                                      '<geom size="0.01" mass="0.1"/></body></worldbody></mujoco>')
     with pytest.raises(ValueError, match="positive integer"):
         actuator.add_bundle(spec, "b", joint="j", wires=-3)
-    with pytest.raises(ValueError, match="unknown material"):
-        actuator.add_bundle(spec, "b", joint="j", wires=3, material="unobtainium")
+    with pytest.raises(TypeError, match="must be a WireMaterial"):
+        actuator.add_bundle(spec, "b", joint="j", wires=3, material="150um")  # a name is parsed at the edge
     with pytest.raises(ValueError, match="exactly one"):
         actuator.add_bundle(spec, "b", wires=3)
     with pytest.raises(ValueError, match="positive integer"):

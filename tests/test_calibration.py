@@ -9,6 +9,7 @@ import pytest
 from sma_mujoco.testbed import Testbed
 from sma_mujoco.testbed import characterize as ch
 from sma_mujoco.wire import heat
+from sma_mujoco.wire.materials import FLEXINOL_150UM, FLEXINOL_300UM
 
 
 @pytest.fixture(scope="module")
@@ -57,16 +58,16 @@ def test_lower_current_gives_lower_strain_and_longer_delay(steady):
 
 
 def test_max_strain_independent_of_wire_count_and_diameter():
-    values = [ch.max_strain_pct(f"{d}um", n) for d in (150, 300) for n in ch.COUNTS]
+    values = [ch.max_strain_pct(m, n) for m in (FLEXINOL_150UM, FLEXINOL_300UM) for n in ch.COUNTS]
     assert all(abs(v - 3.6) <= 0.2 for v in values), values
 
 
 def test_blocked_force_150um_at_400ma():
-    assert ch.blocked_force_per_wire("150um") == pytest.approx(4.0, abs=0.6)
+    assert ch.blocked_force_per_wire(FLEXINOL_150UM) == pytest.approx(4.0, abs=0.6)
 
 
 def test_blocked_force_300um_at_1750ma():
-    assert ch.blocked_force_per_wire("300um") == pytest.approx(16.0, abs=3.0)
+    assert ch.blocked_force_per_wire(FLEXINOL_300UM) == pytest.approx(16.0, abs=3.0)
 
 
 def test_rise_time_15_wires_at_400ma():
@@ -79,17 +80,17 @@ def test_more_wires_rise_faster():
 
 
 def test_natural_cooling_time_8_wires():
-    assert ch.cooling_time_s("150um") == pytest.approx(3.4, abs=0.6)
+    assert ch.cooling_time_s(FLEXINOL_150UM) == pytest.approx(3.4, abs=0.6)
 
 
 def test_300um_cools_much_more_slowly():
-    assert ch.cooling_time_s("300um") > 2 * ch.cooling_time_s("150um")
+    assert ch.cooling_time_s(FLEXINOL_300UM) > 2 * ch.cooling_time_s(FLEXINOL_150UM)
 
 
 def test_heat_sink_cooling_time():
     """With the aluminium heat sink the 8 × 150 µm bundle cools to 10 % in ≈ 1.9 s (study;
     ≈ 3.4 s without).  Band ±0.35 s: the same ±18 % as natural cooling's ±0.6 s."""
-    assert ch.cooling_time_s("150um", conductance_w_k=heat.HEAT_SINK_ALUMINIUM_W_K) == pytest.approx(1.9, abs=0.35)
+    assert ch.cooling_time_s(FLEXINOL_150UM, conductance_w_k=heat.HEAT_SINK_ALUMINIUM_W_K) == pytest.approx(1.9, abs=0.35)
 
 
 @pytest.mark.slow

@@ -150,13 +150,6 @@ def test_cooling_labels_round_trip():
         assert config.cooling_label(bc.kind, bc.air_speed_m_s, bc.conductance_w_k) == c
 
 
-def test_safe_temperature_falls_back_to_150c():
-    from sma_mujoco.wire.materials import FLEXINOL_150UM
-
-    assert evaluate.safe_temp_c(FLEXINOL_150UM) == 150.0
-    assert evaluate.safe_temp_c(type("M", (), {"safe_temp_c": 140.0})()) == 140.0
-
-
 # ----------------------------------------------------------------------------- models
 def test_one_model_serves_every_wire_count_and_only_that_mismatch_is_silenced(tmp_path):
     d = design.study_design()
@@ -184,8 +177,10 @@ def test_bundle_rig_takes_the_finger_bundles_length_and_cooling():
 def test_300um_local_grids_sit_on_its_transformation_band():
     from sma_mujoco.control import identify
 
-    assert evaluate.local_grids_ma("150um") == {}
-    grids = evaluate.local_grids_ma("300um")
+    from sma_mujoco.wire.materials import FLEXINOL_150UM, FLEXINOL_300UM
+
+    assert evaluate.local_grids_ma(FLEXINOL_150UM) == {}
+    grids = evaluate.local_grids_ma(FLEXINOL_300UM)
     scale = 1.75 / 0.4
     lo, hi = min(grids["local_heating_ma"]) * scale, max(grids["local_heating_ma"]) * scale
     assert 450 < lo < 550 and hi < 1000   # onset ≈ 0.54 A (Eq. 5-2), knee ≈ 0.78 A

@@ -6,6 +6,7 @@ import pytest
 
 from sma_mujoco import finger, resources
 from sma_mujoco.finger import dynamics, kinematics
+from sma_mujoco.wire.materials import FLEXINOL_150UM
 
 
 def test_scene_loads_without_warnings():
@@ -108,7 +109,7 @@ def test_cold_bundles_hold_the_extended_finger():
     for _ in range(2000):
         mujoco.mj_step(model, data)
     assert np.all(np.abs(np.degrees(data.qpos)) < 1.0)
-    area = finger.wire_area_m2("150um")
+    area = finger.wire_area_m2(FLEXINOL_150UM)
     from sma_mujoco.bundle import actuator
     force = actuator.BundleReadout(model).force_n(data)
     # the MCP bundle also carries the whole finger's weight, G_mcp / r ≈ 6.1 N·mm / 2.3 mm ≈ 2.6 N

@@ -321,9 +321,10 @@ def test_rollout_interrupted_keeps_the_finished_rows(scratch, capsys, monkeypatc
 # ----------------------------------------------------------------------------- safe temperature
 def test_overheating_is_reported_per_material():
     from sma_mujoco.testbed import TemperatureWatch, Testbed
+    from sma_mujoco.wire.materials import FLEXINOL_300UM
 
     with TemperatureWatch() as watch:
-        Testbed(wires=1, material="300um").run(1.75, 8.0)
+        Testbed(wires=1, material=FLEXINOL_300UM).run(1.75, 8.0)
         Testbed(wires=1).run(0.4, 3.0)
     r = watch.report()
     assert r["300um"]["over_safe"] and r["300um"]["max_c"] > r["300um"]["safe_c"] == 150.0

@@ -50,8 +50,9 @@ from numba import carray, cfunc, njit, types
 from numba.extending import intrinsic
 
 from sma_mujoco.bundle import mjlayout as _mjlayout
+from sma_mujoco.constants import BUNDLE_LENGTH_M
 from sma_mujoco.wire import heat, mechanics, preisach
-from sma_mujoco.wire.materials import WireMaterial, get_material
+from sma_mujoco.wire.materials import DEFAULT_MATERIAL, WireMaterial
 
 MAGIC = 5310.0  # actuator_user[0] marks an SMA bundle
 
@@ -466,8 +467,8 @@ def _plant_table_and_key(material: WireMaterial) -> tuple[preisach.EverettTable,
 
 
 def add_bundle(spec: mujoco.MjSpec, name: str, *, tendon: str | None = None, joint: str | None = None,
-               wires: int, material: "str | WireMaterial" = "150um", gear: float = 1.0,
-               bundle_length_m: float = 0.066, length_sign: float = 1.0, rest_stress_pa: float = 70e6,
+               wires: int, material: WireMaterial = DEFAULT_MATERIAL, gear: float = 1.0,
+               bundle_length_m: float = BUNDLE_LENGTH_M, length_sign: float = 1.0, rest_stress_pa: float = 70e6,
                temp_amb_c: float = 21.0, air_speed_m_s: float = 0.0, conductance_w_k: float = 0.0,
                analytical_h: bool = False, thermal_dt_s: float = 0.001):
     """Add an SMA bundle actuator to ``spec`` on a tendon (or joint) transmission.
@@ -480,7 +481,10 @@ def add_bundle(spec: mujoco.MjSpec, name: str, *, tendon: str | None = None, joi
     steps advance the thermal state every ⌊thermal_dt_s/Δt⌋ steps.
     Call :func:`finalize` on the compiled model (or use :func:`compile_spec`).
     """
-    mat = get_material(material)
+    if not isinstance(material, WireMaterial):
+        raise TypeError(f"bundle {name!r}: material must be a WireMaterial (materials.get_material/load_material "
+                        f"parse a name or file), got {material!r}")
+    mat = material
     if (tendon is None) == (joint is None):
         raise ValueError(f"bundle {name!r}: give exactly one of tendon= or joint=")
     if isinstance(wires, bool) or not isinstance(wires, (int, np.integer)) or wires < 1:

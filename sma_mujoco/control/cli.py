@@ -15,25 +15,9 @@ def _progress(msg: str) -> None:
     progress.write(f"[{time.strftime('%H:%M:%S')}] {msg}")
 
 
-def material_arg(text: str):
-    """``--material``: a preset name (150um, 300um) or a TOML file of overrides (materials.load_material)."""
-    from sma_mujoco.wire.materials import PRESETS, load_material
-
-    if text in PRESETS:
-        return text
-    path = Path(text)
-    if path.suffix != ".toml" and not path.exists():
-        raise ValueError(f"--material {text!r}: not a preset ({', '.join(sorted(PRESETS))}) nor a .toml file")
-    if not path.is_file():
-        raise FileNotFoundError(f"--material {text}: no such material file")
-    return load_material(path)
-
-
 def default_artifact_path(wires: int, material) -> Path:
     """Where ``identify`` writes without ``--out``: under ``runs/``, never into the package."""
-    from sma_mujoco.wire.materials import get_material
-
-    return Path("runs") / "controllers" / f"controller_{wires}x{get_material(material).name}.json"
+    return Path("runs") / "controllers" / f"controller_{wires}x{material.key}.json"
 
 
 def check_artifact_path(out: Path, force: bool) -> None:
@@ -92,7 +76,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from sma_mujoco.control import identify as idf
     from sma_mujoco.testbed import TemperatureWatch
 
-    material = material_arg(args.material)
+    material = args.material
     out = Path(args.out) if args.out else default_artifact_path(args.wires, material)
     check_artifact_path(out, args.force)
     interrupts.set_hint("nothing was written")
@@ -163,7 +147,7 @@ def cmd_control_experiments(args: argparse.Namespace) -> int:
 
 
 def add_cli(sub) -> None:
-    from sma_mujoco.cli import int_range
+    from sma_mujoco.cli import add_material_argument, int_range
     from sma_mujoco.control.identify import DEFAULT_LEVELS
     from sma_mujoco.finger import MAX_WIRES_PER_MODULE
 
@@ -180,8 +164,7 @@ def add_cli(sub) -> None:
                         "more levels = smaller interpolation error, longer identification")
     p.add_argument("--wires", type=int_range(1, MAX_WIRES_PER_MODULE), default=8, metavar="N",
                    help=f"wires in the bundle, 1..{MAX_WIRES_PER_MODULE} (a palm module's most; default 8)")
-    p.add_argument("--material", default="150um", metavar="NAME|FILE.toml",
-                   help="wire: a preset (150um, 300um) or a TOML file of overrides (pydoc sma_mujoco.wire.materials)")
+    add_material_argument(p, "the bundle's wire")
     p.add_argument("--out", metavar="PATH",
                    help="artifact path (default: runs/controllers/controller_<wires>x<material>.json)")
     p.add_argument("--force", action="store_true", help="replace an existing artifact at --out")

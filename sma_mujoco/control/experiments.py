@@ -310,7 +310,7 @@ class Bench:
             raise ValueError(f"duration_scale must be > 0, got {duration_scale}")
         self.tb = Testbed(wires=wires)
         self.model = model if model is not None else load_identification()
-        self.model.check_plant(plant_fingerprint(self.tb.config, self.tb.material))
+        self.model.check_plant(plant_fingerprint(self.tb.config))
         self.options = options or ControllerOptions()
         self.scale = duration_scale
         self.say = progress or (lambda _m: None)

@@ -68,13 +68,14 @@ from typing import Callable, Sequence
 import numpy as np
 from scipy.optimize import least_squares
 
+from sma_mujoco.constants import BUNDLE_LENGTH_M
 from sma_mujoco.control.itae import itae_disturbance_pid, tune_local
 from sma_mujoco.io import jsonable, write_json_atomic
 from sma_mujoco.sim.loop import Constant
 from sma_mujoco.testbed import SAMPLE_HZ, RigConfig, Testbed
 from sma_mujoco.testbed.characterize import crossing_time
 from sma_mujoco.wire import heat
-from sma_mujoco.wire.materials import WireMaterial, get_material
+from sma_mujoco.wire.materials import WireMaterial
 from sma_mujoco.wire.preisach import EverettTable, Preisach
 
 #: Bump when the artifact layout or the protocol changes meaning.
@@ -301,7 +302,7 @@ def heatup_time_s(tau_s: float, onset_current_a: float, current_a: float, theta0
 
 
 # ----------------------------------------------------------------------------- analytical model
-def analytic_fopdt(material: WireMaterial, current_a: float, length_m: float = 0.066,
+def analytic_fopdt(material: WireMaterial, current_a: float, length_m: float = BUNDLE_LENGTH_M,
                    temp_amb_c: float = 21.0, conductance_w_k: float = 0.0) -> dict:
     """τ and Td from the heat balance (Eq. 5-16…5-19), per wire; NaN where undefined.
 
@@ -448,11 +449,10 @@ def heating_branch_slope(table: EverettTable, current_a: float, h_a: float | Non
 
 
 # ----------------------------------------------------------------------------- artifact
-def plant_fingerprint(config: RigConfig, material: WireMaterial | None = None) -> dict:
+def plant_fingerprint(config: RigConfig) -> dict:
     """The plant parameters an identification depends on (wire count, material, rig)."""
-    mat = material or get_material(config.material)
     rig = {k: v for k, v in dataclasses.asdict(config).items() if k != "material"}
-    return {"wires": int(config.wires), "material": dataclasses.asdict(mat), "rig": rig}
+    return {"wires": int(config.wires), "material": dataclasses.asdict(config.material), "rig": rig}
 
 
 def _diff(a, b, path="") -> list[str]:
@@ -522,6 +522,14 @@ class Identification:
 
     def preisach(self, batch: int = 1) -> Preisach:
         return Preisach(self.table, batch=batch)
+
+    @property
+    def material(self) -> WireMaterial:
+        """The wire it was identified on, parsed from the artifact's plant parameters."""
+        try:
+            return WireMaterial(**self.plant["material"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"controller model artifact: 'plant.material' is not a wire material ({exc})") from None
 
     def check_plant(self, plant: dict, *, stacklevel: int = 2) -> list[str]:
         """Warn (PlantMismatchWarning) if ``plant`` differs from the identified one; return the diffs."""
@@ -599,7 +607,7 @@ def load_identification(path: "str | Path | None" = None, plant: "dict | Testbed
             raise
         raise ValueError(f"{p}: damaged controller model artifact ({type(exc).__name__}: {exc})") from None
     if plant is not None:
-        fp = plant_fingerprint(plant.config, plant.material) if isinstance(plant, Testbed) else plant
+        fp = plant_fingerprint(plant.config) if isinstance(plant, Testbed) else plant
         model.check_plant(fp, stacklevel=2)
     return model
 
@@ -651,7 +659,7 @@ def reaction_rows(table: EverettTable, curves: dict[float, tuple[np.ndarray, np.
                "tau_s": fit["tau_s"], "td_s": fit["td_s"], "onset_s": onset_time_s(t, y),
                "final_strain_pct": float(np.mean(y[-int(SAMPLE_HZ):]) * 100.0)}
         if material is not None:
-            row.update(analytic_fopdt(material, current_a, rig.bundle_length_m if rig else 0.066,
+            row.update(analytic_fopdt(material, current_a, rig.bundle_length_m if rig else BUNDLE_LENGTH_M,
                                       rig.temp_amb_c if rig else 21.0, rig.conductance_w_k if rig else 0.0))
         row["valid"] = bool(fit["valid"] and row["K"] > 0)
         rows.append(row)
@@ -685,13 +693,25 @@ def build_model(grid_a: np.ndarray, y_alpha: np.ndarray, y_alpha_beta: np.ndarra
     return model
 
 
-def identify(levels: int = DEFAULT_LEVELS, wires: int = 8, material: str = "150um",
+def identify(levels: int = DEFAULT_LEVELS, wires: int | None = None, material: WireMaterial | None = None,
              step_currents_ma: Sequence[float] = DEFAULT_STEP_CURRENTS_MA, *, testbed: Testbed | None = None,
              step_duration_s: float = 30.0, local_heating_ma: Sequence[float] = LOCAL_HEATING_MA,
              local_cooling_ma: Sequence[float] = LOCAL_COOLING_MA,
              progress: Callable[[str], None] | None = None, **fod_kwargs) -> Identification:
-    """Run the whole identification on the test bed (FOD, local step tests, reaction curves)."""
-    tb = testbed or Testbed(wires=wires, material=material)
+    """Run the whole identification on the test bed (FOD, local step tests, reaction curves).
+
+    The plant is ``testbed``, or a default rig with ``wires`` (default 8) wires of ``material``
+    (default the 150 µm preset); with a ``testbed`` the wire count and the material are its own,
+    and a ``wires`` or ``material`` that differs from them is an error."""
+    if testbed is None:
+        tb = Testbed(wires=8 if wires is None else wires,
+                     **({} if material is None else {"material": material}))
+    else:
+        tb = testbed
+        if wires is not None and wires != tb.config.wires:
+            raise ValueError(f"identify: wires={wires} but the test bed has {tb.config.wires} wires")
+        if material is not None and material != tb.material:
+            raise ValueError(f"identify: material {material.key} but the test bed's wire is {tb.material.key}")
     plant = TestbedPlant(tb)
     i_max = tb.material.max_current_a
     grid = fod_grid_a(levels, i_max)
@@ -717,5 +737,5 @@ def identify(levels: int = DEFAULT_LEVELS, wires: int = 8, material: str = "150u
                                     "onset_strain": ONSET_STRAIN},
                 "tuning": "ITAE load disturbance, Lopez et al. 1967 (local: tune_local; study: cold PID)",
                 "nominal_rate_hz": NOMINAL_RATE_HZ}
-    return build_model(grid, y_a, y_ab, curves, local, plant_fingerprint(tb.config, tb.material),
+    return build_model(grid, y_a, y_ab, curves, local, plant_fingerprint(tb.config),
                        material=tb.material, rig=tb.config, protocol=protocol)

@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 
+from sma_mujoco.constants import BUNDLE_LENGTH_M
+
 DH_A_M = (0.042, 0.026, 0.019)  # DH link lengths a1..a3, alpha = d = 0 (docs/model.md §9.1)
 
 
@@ -89,7 +91,7 @@ def _active_angles_deg(mcp, pip, dip, f):
 
 
 def strain_for_posture(mcp_deg, pip_deg, dip_deg, *, gear=(1.0, 1.6, 1.3), pulley_radius_m=0.0023,
-                       passive_radius_m=0.0023, bundle_length_m=0.066,
+                       passive_radius_m=0.0023, bundle_length_m=BUNDLE_LENGTH_M,
                        underactuation: str = "analytical") -> np.ndarray:
     """Bundle strains [%] for a posture (Eq. 8-3): ``ε = (π·r/180·θ/G)/L·100``, from the
     bundle's initial (extended) position, with the induced rotations removed first (docs/model.md §9.3).
@@ -107,7 +109,7 @@ def strain_for_posture(mcp_deg, pip_deg, dip_deg, *, gear=(1.0, 1.6, 1.3), pulle
 
 
 def posture_for_strain(strain_pct, *, gear=(1.0, 1.6, 1.3), pulley_radius_m=0.0023,
-                       passive_radius_m=0.0023, bundle_length_m=0.066,
+                       passive_radius_m=0.0023, bundle_length_m=BUNDLE_LENGTH_M,
                        underactuation: str = "analytical") -> np.ndarray:
     """Inverse of :func:`strain_for_posture`: joint angles [deg] from bundle strains [%]
     (first axis = bundle)."""
@@ -121,7 +123,7 @@ def posture_for_strain(strain_pct, *, gear=(1.0, 1.6, 1.3), pulley_radius_m=0.00
     return np.array([mcp, pip, dip])
 
 
-def deg_per_stroke(strain_pct=3.6, *, gear=1.0, pulley_radius_m=0.0023, bundle_length_m=0.066) -> float:
+def deg_per_stroke(strain_pct=3.6, *, gear=1.0, pulley_radius_m=0.0023, bundle_length_m=BUNDLE_LENGTH_M) -> float:
     """Joint rotation for a bundle stroke (Table 7-2): ``ε·L·G / r`` in degrees."""
     return math.degrees(strain_pct / 100.0 * bundle_length_m * gear / pulley_radius_m)
 

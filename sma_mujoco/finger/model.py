@@ -24,7 +24,9 @@ import numpy as np
 from dm_control import mujoco as dm_mujoco
 
 from sma_mujoco import resources
+from sma_mujoco.constants import BUNDLE_LENGTH_M
 from sma_mujoco.finger.constants import JOINTS, MAX_WIRES_PER_MODULE
+from sma_mujoco.wire.materials import DEFAULT_MATERIAL, WireMaterial
 
 TENDON_Y_M = {"mcp": -0.006, "pip": 0.0, "dip": 0.006}  # tendon planes (finger.xml)
 # Rim sites: radius r + 0.3 mm at psi = -45 deg (finger.xml comments).
@@ -129,8 +131,8 @@ class FingerParams:
     gear: dict = field(default_factory=lambda: {"mcp": 1.0, "pip": 1.6, "dip": 1.3})  # Table 7-2, G:1
     pulley_radius_m: float = 0.0023    # active elements (docs/model.md §9.2)
     passive_radius_m: float = 0.0023   # passive elements (docs/model.md §9.2): Eq. 7-7 and drawing only (crossed on the axis)
-    bundle_length_m: float = 0.066     # docs/model.md §1
-    material: str = "150um"
+    bundle_length_m: float = BUNDLE_LENGTH_M  # docs/model.md §1.1
+    material: WireMaterial = DEFAULT_MATERIAL   # parsed where it enters (materials.parse_material)
     joint_damping_nms: object = 1e-4   # b of Eq. 8-4, N·m·s/rad (scalar or per joint)
     return_stiffness_nm: object = field(default_factory=lambda: {"mcp": 0.02, "pip": 0.01, "dip": 0.005})
     rest_stress_pa: float = 70e6       # bias preload per wire (docs/model.md §1, §4)
@@ -145,6 +147,9 @@ class FingerParams:
     thermal_dt_s: float = 0.002
 
     def __post_init__(self):
+        if not isinstance(self.material, WireMaterial):
+            raise TypeError(f"FingerParams.material must be a WireMaterial (materials.get_material/load_material "
+                            f"parse a name or file), got {self.material!r}")
         wires = _per_joint(self.wires, "wires", cast=lambda v: v)
         for j, n in wires.items():
             if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
@@ -287,9 +292,8 @@ def add_bundles(spec: mujoco.MjSpec, params: FingerParams, actuation: str) -> No
         sensor.objname = f"{j}_bundle"
 
 
-def wire_area_m2(material: str) -> float:
-    from sma_mujoco.wire.materials import get_material
-    return 0.25 * math.pi * get_material(material).diameter_m ** 2
+def wire_area_m2(material: WireMaterial) -> float:
+    return 0.25 * math.pi * material.diameter_m ** 2
 
 
 def set_bias_springs(spec: mujoco.MjSpec, model: mujoco.MjModel, params: FingerParams) -> None:

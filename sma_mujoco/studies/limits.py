@@ -197,6 +197,8 @@ def format_table(result: dict) -> str:
 
 
 def add_cli(sub) -> None:
+    from sma_mujoco.cli import add_material_argument
+
     p = sub.add_parser("limits", help="fastest formation and release the finger's wires physically allow",
                        description="Measure, per bundle of the default finger, the fastest formation (bang-bang at "
                                    "I_max from the settle state, cold and preheated) and the fastest release "
@@ -204,13 +206,18 @@ def add_cli(sub) -> None:
                                    "against them.",
                        epilog="example: sma-finger limits --json runs/limits.json")
     p.add_argument("--json", metavar="PATH", help="write the limits as JSON (atomically)")
+    add_material_argument(p)
     p.set_defaults(func=cmd_limits)
 
 
 def cmd_limits(args: argparse.Namespace) -> int:
+    from sma_mujoco.control.artifacts import CACHE_DIR, load_bundle_identifications
     from sma_mujoco.io import write_json_atomic
 
-    result = limits(progress=lambda msg: print(msg, file=sys.stderr, flush=True))
+    say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
+    params = finger.FingerParams(material=args.material)
+    identifications = load_bundle_identifications(params, CACHE_DIR, make_missing=True, progress=say)
+    result = limits(params, identifications, progress=say)
     print(format_table(result))
     if args.json:
         write_json_atomic(args.json, result)

@@ -25,11 +25,12 @@ from numba import njit
 from sma_mujoco import finger, sim
 from sma_mujoco.bundle.actuator import check_clamps
 from sma_mujoco.control import controller as ctl
-from sma_mujoco.control.artifacts import load_bundle_identifications
+from sma_mujoco.control.artifacts import CACHE_DIR, load_bundle_identifications
 from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.finger import trajectories
 from sma_mujoco.sim import metrics
 from sma_mujoco.sim.trace import Trace
+from sma_mujoco.wire.materials import WireMaterial
 
 CONTROLLERS = KINDS
 
@@ -278,11 +279,9 @@ def _one_of_many(k, n, p, s, path, controller, seed, params, identifications, pl
     return row
 
 
-def wire_temperature_check(max_wire_temp_c: float, material: str) -> dict:
+def wire_temperature_check(max_wire_temp_c: float, material: WireMaterial) -> dict:
     """``safe_wire_temp_c`` of the material and ``over_safe_temp`` (the hottest wire above it)."""
-    from sma_mujoco.wire.materials import get_material
-
-    safe = get_material(material).safe_temp_c
+    safe = material.safe_temp_c
     return {"safe_wire_temp_c": safe, "over_safe_temp": bool(max_wire_temp_c > safe)}
 
 
@@ -369,6 +368,8 @@ def format_table(result: dict) -> str:
 
 # ----------------------------------------------------------------------------- CLI
 def add_cli(sub) -> None:
+    from sma_mujoco.cli import add_material_argument
+
     p = sub.add_parser("rollout", help="run grip cycles headless under the study's controller",
                        description="Form, hold and release grip postures on the simulated finger under the "
                                    "inverse-Preisach + (a-)PID controller, print a table of tracking, power and "
@@ -386,6 +387,7 @@ def add_cli(sub) -> None:
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the sensor noise and the initial angles (default 0; no effect without "
                         "--noise or --init-noise-deg)")
+    add_material_argument(p)
     p.add_argument("--no-limits", action="store_true",
                    help="skip judging the cycles against the physical limits (saves ~20 s)")
     p.add_argument("--json", metavar="PATH", help="write the rollout table as JSON (atomically)")
@@ -410,10 +412,13 @@ def cmd_rollout(args) -> int:
     check_output_dir(args.plots, "--plots")
     for path in rrd_paths(args.rrd, [(p, s) for p in postures for s in paces]):
         check_output_file(path, "--rrd")
+    params = finger.FingerParams(material=args.material)
     with progress.Progress(len(postures) * len(paces), "rollout", "grip cycles") as bar:
-        result = run_many(postures, paces, args.controller, seed=args.seed, rrd=args.rrd,
+        identifications = load_bundle_identifications(params, CACHE_DIR, make_missing=True, progress=bar.say)
+        result = run_many(postures, paces, args.controller, seed=args.seed, params=params, rrd=args.rrd,
                           plots_dir=Path(args.plots) if args.plots else None, progress=bar.say, bar=bar,
-                          with_limits=not args.no_limits, options=options, init_noise_deg=args.init_noise_deg)
+                          with_limits=not args.no_limits, options=options, identifications=identifications,
+                          init_noise_deg=args.init_noise_deg)
     interrupted = result.pop("interrupted", False)
     unfinished = result.pop("unfinished", [])
     signum = result.pop("signal", 2)

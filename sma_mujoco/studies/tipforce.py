@@ -69,7 +69,7 @@ from sma_mujoco.sim.loop import Constant, Plant
 from sma_mujoco.sim.loop import run as sim_run
 from sma_mujoco.sim.trace import Trace
 from sma_mujoco.testbed.characterize import crossing_time
-from sma_mujoco.wire.materials import FATIGUE_SAFE_STRESS_PA, get_material
+from sma_mujoco.wire.materials import FATIGUE_SAFE_STRESS_PA
 
 PHALANX_JOINT = {"proximal": "mcp", "intermediate": "pip", "distal": "dip"}  # the joint that drives it
 
@@ -391,7 +391,7 @@ def run_benchmark(configs: Iterable | None = None, postures: Iterable[str] | Non
                              f"{m.wire_temp_c:.0f} °C" + ("" if m.steady else " (not steady)"))
         # the finger's budget: each bundle's largest steady I²R plus the cooling assist's fans
         hottest = max((r["wire_temp_c"] for r in rows), default=float("nan"))
-        safe = get_material(params.material).safe_temp_c
+        safe = params.material.safe_temp_c
         out.append({"name": cfg.name, "wires": dict(params.wires),
                     "total_power_w": float(sum(bundle_power.values()) + params.cooling_power_w()),
                     "results": rows,
@@ -466,7 +466,8 @@ def cmd_tipforce(args: argparse.Namespace) -> int:
     interrupts.set_hint("nothing was written")
     t0 = time.perf_counter()
     with progress.Progress(n_runs, "tipforce", "load-cell runs") as bar:
-        result = run_benchmark(configs, postures=postures, progress=lambda m: bar.advance(1, m))
+        result = run_benchmark(configs, postures=postures, progress=lambda m: bar.advance(1, m),
+                               base=finger.FingerParams(material=args.material))
     wall = time.perf_counter() - t0
     print(format_table(result))
     n = sum(len(c["results"]) for c in result["configs"])
@@ -482,6 +483,8 @@ def cmd_tipforce(args: argparse.Namespace) -> int:
 
 
 def add_cli(subparsers) -> None:
+    from sma_mujoco.cli import add_material_argument
+
     postures = ", ".join(trajectories.posture_names())
     p = subparsers.add_parser(
         "tipforce", help="phalangeal tip-force benchmark on a simulated load cell",
@@ -503,4 +506,5 @@ def add_cli(subparsers) -> None:
                    help="an extra config with these wire counts (<= 52 each); repeatable")
     p.add_argument("--postures", metavar="P[,P...]", default="all",
                    help=f"comma-separated postures or 'all' (default: all = {postures})")
+    add_material_argument(p)
     p.set_defaults(func=cmd_tipforce)

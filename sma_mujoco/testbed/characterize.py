@@ -17,7 +17,7 @@ import numpy as np
 
 from sma_mujoco.testbed.rig import Record, TemperatureWatch, Testbed
 from sma_mujoco.wire import heat
-from sma_mujoco.wire.materials import get_material
+from sma_mujoco.wire.materials import DEFAULT_MATERIAL, FLEXINOL_150UM, FLEXINOL_300UM, WireMaterial
 
 HOLD_S = 30.0        # MC5–MC7: 30 s of constant current reaches steady state
 # the heat-sink cooling-time target's band: the same ±18 % as natural cooling's 3.4 ± 0.6 s
@@ -94,22 +94,20 @@ def minor_loops(wires: int = 8, hold_s: float = 20.0) -> list[list[list[float]]]
     return loops
 
 
-def blocked_force_per_wire(material: str, wires: int = 8, hold_s: float = HOLD_S) -> float:
+def blocked_force_per_wire(material: WireMaterial, wires: int = 8, hold_s: float = HOLD_S) -> float:
     """MC1/MC2: carriage held by the load cell, max safe current, steady force per wire."""
-    mat = get_material(material)
     tb = Testbed(wires=wires, material=material, blocked=True)
-    rec = _steady(tb, mat.max_current_a, hold_s)
+    rec = _steady(tb, material.max_current_a, hold_s)
     return float(rec.force_n[-1] / wires)
 
 
-def max_strain_pct(material: str, wires: int, hold_s: float = HOLD_S, conductance_w_k: float = 0.0,
+def max_strain_pct(material: WireMaterial, wires: int, hold_s: float = HOLD_S, conductance_w_k: float = 0.0,
                    air_speed_m_s: float = 0.0) -> float:
     """MC3/MC4: steady contraction at the max safe current against the rig's bias spring
     (cooling assist, docs/model.md §2.7: ``conductance_w_k`` a heat sink per wire,
     ``air_speed_m_s`` forced air)."""
-    mat = get_material(material)
     tb = Testbed(wires=wires, material=material, conductance_w_k=conductance_w_k, air_speed_m_s=air_speed_m_s)
-    rec = _steady(tb, mat.max_current_a, hold_s)
+    rec = _steady(tb, material.max_current_a, hold_s)
     return float(rec.strain[-1] * 100)
 
 
@@ -120,15 +118,14 @@ def rise_time_s(wires: int, current_a: float = 0.4, hold_s: float = 10.0) -> flo
     return rise_time_10_90(rec["t"], rec["strain"])
 
 
-def cooling_time_s(material: str, wires: int = 8, heat_s: float = HOLD_S, max_cool_s: float = 120.0,
+def cooling_time_s(material: WireMaterial, wires: int = 8, heat_s: float = HOLD_S, max_cool_s: float = 120.0,
                    conductance_w_k: float = 0.0, air_speed_m_s: float = 0.0) -> float:
     """TC2: from the max-current steady state, current off → strain back to 10 % of its
     contracted value (delay included).  Cooling assist (docs/model.md §2.7), present while
     heating and cooling alike: ``conductance_w_k`` a heat sink per wire, ``air_speed_m_s``
     forced air."""
-    mat = get_material(material)
     tb = Testbed(wires=wires, material=material, conductance_w_k=conductance_w_k, air_speed_m_s=air_speed_m_s)
-    rec = _steady(tb, mat.max_current_a, heat_s)
+    rec = _steady(tb, material.max_current_a, heat_s)
     contracted = rec.strain[-1]
     t_off = tb.time
     cool = tb.run(0.0, max_cool_s, stop=lambda b: b.strain() <= 0.1 * contracted)
@@ -145,7 +142,7 @@ def cycle_rate_hz(wires: int = 8, current_a: float = 0.4, conductance_w_k: float
     Cooling assist (docs/model.md §2.7): ``conductance_w_k`` a heat sink per wire,
     ``air_speed_m_s`` forced air; the final strain is then the steady strain of the rig
     with that assist (MC3 with it)."""
-    final = max_strain_pct("150um", wires, conductance_w_k=conductance_w_k, air_speed_m_s=air_speed_m_s) / 100.0
+    final = max_strain_pct(DEFAULT_MATERIAL, wires, conductance_w_k=conductance_w_k, air_speed_m_s=air_speed_m_s) / 100.0
     tb = Testbed(wires=wires, conductance_w_k=conductance_w_k, air_speed_m_s=air_speed_m_s)
     tb.reset()
     t0 = tb.time
@@ -157,7 +154,8 @@ def cycle_rate_hz(wires: int = 8, current_a: float = 0.4, conductance_w_k: float
     return 1.0 / (t_on + t_off)
 
 
-def calibrate_heat_sink_w_k(target_s: float = heat.HEAT_SINK_TARGET_COOLING_S, material: str = "150um",
+def calibrate_heat_sink_w_k(target_s: float = heat.HEAT_SINK_TARGET_COOLING_S,
+                            material: WireMaterial = DEFAULT_MATERIAL,
                             wires: int = 8, tol_s: float = 1e-3, hi_w_k: float = 0.02) -> dict:
     """The per-wire heat-sink conductance for which :func:`cooling_time_s` equals ``target_s``.
 
@@ -276,18 +274,19 @@ def run_all(progress: Callable[[str], None] | None = None) -> dict:
         say(next(stage))
         out["hysteresis"] = hysteresis_sweep()
         say(next(stage))
-        out["blocked_force_n_per_wire"] = {"150": blocked_force_per_wire("150um"),
-                                           "300": blocked_force_per_wire("300um")}
+        out["blocked_force_n_per_wire"] = {"150": blocked_force_per_wire(FLEXINOL_150UM),
+                                           "300": blocked_force_per_wire(FLEXINOL_300UM)}
         say(next(stage))
-        out["max_strain_pct"] = {d: {str(n): max_strain_pct(f"{d}um", n) for n in COUNTS} for d in ("150", "300")}
+        out["max_strain_pct"] = {d: {str(n): max_strain_pct(m, n) for n in COUNTS}
+                                 for d, m in (("150", FLEXINOL_150UM), ("300", FLEXINOL_300UM))}
         say(next(stage))
         out["rise_time_s"] = {str(n): rise_time_s(n) for n in COUNTS}
         say(next(stage))
-        out["cooling_time_s"] = {"150": cooling_time_s("150um"), "300": cooling_time_s("300um")}
+        out["cooling_time_s"] = {"150": cooling_time_s(FLEXINOL_150UM), "300": cooling_time_s(FLEXINOL_300UM)}
         say(next(stage))
         out["cycle_rate_hz"] = cycle_rate_hz()
         say(next(stage))
-        out["heat_sink"] = {"cooling_time_s": cooling_time_s("150um", conductance_w_k=heat.HEAT_SINK_ALUMINIUM_W_K),
+        out["heat_sink"] = {"cooling_time_s": cooling_time_s(FLEXINOL_150UM, conductance_w_k=heat.HEAT_SINK_ALUMINIUM_W_K),
                             "cycle_rate_hz": cycle_rate_hz(conductance_w_k=heat.HEAT_SINK_ALUMINIUM_W_K)}
         say(next(stage))
         out["single_wire_temp_c_400ma"] = single_wire_temp_c()

@@ -31,11 +31,12 @@ import mujoco
 import numpy as np
 
 from sma_mujoco.bundle import actuator
+from sma_mujoco.constants import BUNDLE_LENGTH_M
 from sma_mujoco.resources import model_path
 from sma_mujoco.sim.loop import Constant, Plant, Profile
 from sma_mujoco.sim.loop import run as sim_run
 from sma_mujoco.sim.trace import Trace
-from sma_mujoco.wire.materials import WireMaterial, get_material
+from sma_mujoco.wire.materials import DEFAULT_MATERIAL, WireMaterial
 
 SAMPLE_HZ = 100.0
 DEFAULT_PRELOAD_N = 8 * 70e6 * np.pi * (150e-6) ** 2 / 4  # 9.90 N
@@ -47,8 +48,8 @@ STILL_LOAD_KG = 1e-4
 @dataclass(frozen=True)
 class RigConfig:
     wires: int = 8
-    material: "str | WireMaterial" = "150um"
-    bundle_length_m: float = 0.066
+    material: WireMaterial = DEFAULT_MATERIAL
+    bundle_length_m: float = BUNDLE_LENGTH_M
     bias_preload_n: float = DEFAULT_PRELOAD_N
     bias_stiffness_n_m: float = DEFAULT_SPRING_N_M
     load_kg: float = 0.0
@@ -61,6 +62,9 @@ class RigConfig:
     actuation: str = "sma"  # "sma" or "motor" (a plain force actuator on the same tendon, for benchmarks)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.material, WireMaterial):
+            raise TypeError(f"RigConfig.material must be a WireMaterial (materials.get_material/load_material "
+                            f"parse a name or file), got {self.material!r}")
         if self.actuation not in ("sma", "motor"):
             raise ValueError(f"actuation must be 'sma' or 'motor', got {self.actuation!r}")
         if isinstance(self.wires, bool) or not isinstance(self.wires, (int, np.integer)) or self.wires < 1:
@@ -84,7 +88,7 @@ def build(config: RigConfig | None = None, **overrides) -> tuple[mujoco.MjModel,
     cfg = config or RigConfig()
     if overrides:
         cfg = RigConfig(**{**cfg.__dict__, **overrides})
-    mat = get_material(cfg.material)
+    mat = cfg.material
     spec = mujoco.MjSpec.from_file(str(model_path("testbed.xml")))
     spec.option.timestep = cfg.timestep_s
     joint = spec.joint("carriage")
@@ -131,7 +135,7 @@ class TemperatureWatch:
     """The hottest wire per material of every :class:`Testbed` stepped while it is active.
 
     ``with TemperatureWatch() as w: ...`` then ``w.report()`` →
-    ``{material: {"max_c", "safe_c", "over_safe"}}`` (``WireMaterial.safe_temp_c``).
+    ``{material key: {"max_c", "safe_c", "over_safe"}}`` (``WireMaterial.key``, ``.safe_temp_c``).
     Watches nest; with none active a step costs nothing extra.
     """
 
@@ -140,9 +144,9 @@ class TemperatureWatch:
         self.materials: dict[str, WireMaterial] = {}
 
     def note(self, material: WireMaterial, temp_c: float) -> None:
-        if temp_c > self.max_c.get(material.name, -np.inf):
-            self.max_c[material.name] = float(temp_c)
-            self.materials[material.name] = material
+        if temp_c > self.max_c.get(material.key, -np.inf):
+            self.max_c[material.key] = float(temp_c)
+            self.materials[material.key] = material
 
     def report(self) -> dict:
         return {name: {"max_c": t, "safe_c": self.materials[name].safe_temp_c,
@@ -217,7 +221,7 @@ class Testbed:
         self.model, self.config = build(config, **overrides)
         self.data = mujoco.MjData(self.model)
         self.readout = actuator.BundleReadout(self.model)
-        self.material = get_material(self.config.material)
+        self.material = self.config.material
         self._steps_per_sample = max(1, int(round(1.0 / (SAMPLE_HZ * self.model.opt.timestep))))
         self.strain_zero = 0.0
         self.reset()

@@ -25,6 +25,8 @@ import math
 import numpy as np
 from numba import njit
 
+from sma_mujoco.constants import BUNDLE_LENGTH_M
+
 GRAVITY_M_S2 = 9.81
 KELVIN = 273.15
 AIR_PRESSURE_PA = 101325.0
@@ -107,7 +109,7 @@ def h_curves(material, length_m: float, delta_t_k: np.ndarray, temp_amb_c: float
     return exp_, ana
 
 
-def steady_state_temperature_c(material, current_a: float, length_m: float = 0.066,
+def steady_state_temperature_c(material, current_a: float, length_m: float = BUNDLE_LENGTH_M,
                                temp_amb_c: float = 21.0, austenite_fraction: float = 1.0,
                                air_speed_m_s: float = 0.0, analytical: bool = False) -> float:
     """Solve Newton cooling ``I²R = h(ΔT)·A·ΔT`` (Eq. 5-2) for the wire temperature."""

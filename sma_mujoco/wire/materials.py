@@ -2,7 +2,17 @@
 
 All values are SI (kg, m, s, K, Pa, Ω·m, A) except temperatures, which are °C.
 Presets are frozen dataclasses; ``load_material(path)`` reads a TOML file whose
-keys override a preset, and names the offending key on any error.
+keys override a preset, and names the offending key on any error.  A material is
+parsed once, where it enters (a command-line flag, a TOML file, an identification
+artifact: :func:`parse_material`, :func:`load_material`, :func:`get_material`), and
+travels as a :class:`WireMaterial` from there on.
+
+Identity.  :attr:`WireMaterial.key` names the files an identification of the wire is
+filed under: a preset's own name (``150um``) for the preset itself, and
+``<name>-<fingerprint>`` for any other material, the fingerprint being a short hash of
+its constants (:attr:`WireMaterial.fingerprint`).  A TOML file that changes a constant
+but keeps the preset's name is therefore ``150um-1a2b3c4d``, never ``150um``: it can
+never pick up the preset's shipped or cached controller models (docs/model.md §7.6).
 
 Calibrated values.  docs/model.md §1 marks several constants [default]; these were
 recalibrated against the study's test-bed measurements (docs/model.md §2/§4 targets) by
@@ -41,11 +51,15 @@ running the characterisation protocols (``sma_mujoco.testbed.characterize``):
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import math
 import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, ClassVar, Mapping
+
+from sma_mujoco.constants import DEFAULT_MATERIAL_NAME
 
 
 @dataclass(frozen=True)
@@ -113,6 +127,7 @@ class WireMaterial:
                 raise ValueError(f"material key {f.name!r} must be a number, got {value!r}")
             if not math.isfinite(value):
                 raise ValueError(f"material key {f.name!r} must be finite, got {value!r}")
+            object.__setattr__(self, f.name, float(value))  # 68 and 68.0 are one material
             if f.name in _MAY_BE_ANY_SIGN:
                 continue
             if value < 0 or (value == 0 and f.name not in _MAY_BE_ZERO):
@@ -143,6 +158,27 @@ class WireMaterial:
     def replace(self, **changes: Any) -> "WireMaterial":
         return dataclasses.replace(self, **changes)
 
+    # Identity (module docstring) ---------------------------------------------------
+    def constants(self) -> dict[str, float]:
+        """Every constant of the wire, the name aside."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "name"}
+
+    @property
+    def fingerprint(self) -> str:
+        """8 hex digits of the SHA-256 of the constants (not the name)."""
+        text = json.dumps(self.constants(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:8]
+
+    @property
+    def is_preset(self) -> bool:
+        """The preset of this name, unchanged."""
+        return PRESETS.get(self.name) == self
+
+    @property
+    def key(self) -> str:
+        """The name its identifications are filed under: the preset's name, else ``name-fingerprint``."""
+        return self.name if self.is_preset else f"{self.name}-{self.fingerprint}"
+
 
 # Flexinol's recommended long-life working stress: Dynalloy, Inc., "Technical
 # Characteristics of Flexinol Actuator Wires" (F1140 Rev I.2): the recommended heating pull
@@ -159,16 +195,16 @@ FLEXINOL_150UM = WireMaterial(name="150um", diameter_m=150e-6, max_current_a=0.4
 FLEXINOL_300UM = WireMaterial(name="300um", diameter_m=300e-6, max_current_a=1.750)
 
 PRESETS: dict[str, WireMaterial] = {m.name: m for m in (FLEXINOL_150UM, FLEXINOL_300UM)}
+#: The wire of every default design and rig (``constants.DEFAULT_MATERIAL_NAME``).
+DEFAULT_MATERIAL: WireMaterial = PRESETS[DEFAULT_MATERIAL_NAME]
 
 
-def get_material(material: "str | WireMaterial") -> WireMaterial:
-    """Return a preset by name (``"150um"``, ``"300um"``) or pass a material through."""
-    if isinstance(material, WireMaterial):
-        return material
+def get_material(name: str) -> WireMaterial:
+    """The preset of a name (``"150um"``, ``"300um"``); call it where a name enters, then pass the object."""
     try:
-        return PRESETS[material]
-    except KeyError:
-        raise ValueError(f"unknown material {material!r}; presets: {sorted(PRESETS)}") from None
+        return PRESETS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown material {name!r}; presets: {sorted(PRESETS)}") from None
 
 
 def material_from_mapping(data: Mapping[str, Any], *, source: str = "<mapping>") -> WireMaterial:
@@ -200,3 +236,27 @@ def load_material(path: "str | Path") -> WireMaterial:
     if not isinstance(table, dict):
         raise ValueError(f"{path}: key 'material' must be a table")
     return material_from_mapping(table, source=str(path))
+
+
+def parse_material(text: str, *, where: str = "--material", base_dir: "str | Path | None" = None) -> WireMaterial:
+    """A preset name (``150um``, ``300um``) or a TOML file of overrides (:func:`load_material`).
+
+    ``where`` names the flag or key in the errors; a relative file name is taken from
+    ``base_dir`` when given (a config's own directory), else from the working directory."""
+    if not isinstance(text, str) or not text:
+        raise ValueError(f"{where}: expected a preset ({', '.join(sorted(PRESETS))}) or a .toml file, got {text!r}")
+    if text in PRESETS:
+        return PRESETS[text]
+    path = Path(text)
+    if base_dir is not None and not path.is_absolute():
+        path = Path(base_dir) / path
+    if path.suffix != ".toml" and not path.exists():
+        raise ValueError(f"{where} {text!r}: not a preset ({', '.join(sorted(PRESETS))}) nor a .toml file")
+    if not path.is_file():
+        raise FileNotFoundError(f"{where} {text}: no such material file")
+    try:
+        return load_material(path)
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a TOML text file ({exc.reason})") from None
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read: {exc.strerror}") from None

@@ -5,7 +5,7 @@ import argparse
 import sys
 import time
 
-from sma_mujoco.cli import nonnegative_int, positive_int
+from sma_mujoco.cli import add_material_argument, nonnegative_int, positive_int
 
 EPILOG = """\
 example (the small example study, about 3 minutes on 2 cores):
@@ -47,6 +47,8 @@ def add_cli(sub) -> None:
     p.add_argument("--json", metavar="PATH", help="also write the front JSON (the contract) here")
     p.add_argument("--out", metavar="DIR", help="run directory (default: runs/explore-<timestamp>)")
     p.add_argument("--seed", type=nonnegative_int, metavar="S", help="sampler seed (default: the config's, 0)")
+    add_material_argument(p, "the wire of its diameter's design.diameter_um choice (default: the Flexinol "
+                             "presets)", default=None)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_explore)
 
@@ -64,6 +66,8 @@ def cmd_explore(args: argparse.Namespace) -> int:
     from sma_mujoco import interrupts
 
     cfg = config.load(args.config)
+    if args.material is not None:
+        cfg = cfg.with_material(args.material)
     out = args.out or str(default_out())
     hint = f"sma-finger explore {args.config} --out {out}" + (" --storage URL" if args.storage else "") + \
            (f" --study {args.study}" if args.study else "")

@@ -52,7 +52,7 @@ import hashlib
 import json
 import math
 import tomllib
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Annotated, Literal, Optional, Union
 
@@ -60,10 +60,12 @@ from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr, Validat
 
 from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.finger.constants import JOINTS, MAX_WIRES_PER_MODULE
+from sma_mujoco.wire.materials import FLEXINOL_150UM, FLEXINOL_300UM, WireMaterial
 
 PALM_MAX_BUNDLE_LENGTH_MM = 66.0  # the longest bundle that fits the palm (the study; docs/model.md §1.1)
 MAX_PULLEY_RADIUS_MM = 6.0       # FingerParams: the tendon guides sit 6 mm from each joint
 DIAMETERS_UM = (150, 300)
+PRESET_OF_DIAMETER_UM = {150: FLEXINOL_150UM, 300: FLEXINOL_300UM}  # the wire of each diameter choice
 CONTROLLERS = KINDS
 OBJECTIVES = {                   # name → Optuna direction
     "tip_force_safe_n": "maximize",
@@ -308,6 +310,8 @@ class DesignSpace:
     diameter_um: tuple[int, ...]
     controller: tuple[str, ...]
     cooling: tuple[str, ...]        # labels (cooling_label)
+    #: the wire of each diameter choice: the Flexinol preset, or ``explore --material`` for its diameter
+    materials: dict = field(default_factory=lambda: dict(PRESET_OF_DIAMETER_UM), compare=False)
 
 
 @dataclass(frozen=True)
@@ -324,10 +328,22 @@ class ExploreConfig:
 
         The trial budget, the seed, the name and the report settings are not part of it:
         a study may be resumed with a larger budget or another seed."""
+        space = {k: v for k, v in asdict(self.space).items() if k != "materials"}
         fp = {"objectives": list(self.study.objectives), "sampler": self.study.sampler,
-              "space": asdict(self.space), "evaluation": asdict(self.evaluation),
+              "space": space, "evaluation": asdict(self.evaluation),
               "constraints": asdict(self.constraints)}
+        if any(not self.space.materials[d].is_preset for d in self.space.diameter_um):
+            fp["materials"] = {str(d): self.space.materials[d].key for d in self.space.diameter_um}
         return json.loads(json.dumps(fp))
+
+    def with_material(self, material: WireMaterial) -> "ExploreConfig":
+        """The config with ``material`` as the wire of its diameter's choice (``explore --material``)."""
+        diameter = round(material.diameter_m * 1e6)
+        if diameter not in self.space.diameter_um or not math.isclose(diameter * 1e-6, material.diameter_m):
+            raise ConfigError(f"--material {material.key}: its diameter ({material.diameter_m * 1e6:g} um) is not "
+                              f"one of the config's design.diameter_um choices {list(self.space.diameter_um)}")
+        space = replace(self.space, materials={**self.space.materials, diameter: material})
+        return replace(self, space=space)
 
     def fingerprint_hash(self) -> str:
         return hashlib.sha256(json.dumps(self.fingerprint(), sort_keys=True).encode()).hexdigest()[:16]

@@ -1,16 +1,19 @@
 """One actuation design of the finger, and how a trial draws it from the design space."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from sma_mujoco.studies.explore.config import (
     JOINTS,
+    PRESET_OF_DIAMETER_UM,
     STUDY_DESIGN,
     DesignSpace,
     FloatVar,
     IntVar,
     parse_cooling_label,
 )
+from sma_mujoco.wire.materials import WireMaterial
 
 
 @dataclass(frozen=True)
@@ -24,10 +27,13 @@ class Design:
     diameter_um: int
     cooling: tuple[str, str, str]        # labels (config.cooling_label)
     controller: str = "apid"
+    material: WireMaterial | None = None  # the wire (None: the Flexinol preset of diameter_um)
 
-    @property
-    def material(self) -> str:
-        return f"{self.diameter_um}um"
+    def __post_init__(self):
+        if self.material is None:
+            object.__setattr__(self, "material", PRESET_OF_DIAMETER_UM[self.diameter_um])
+        elif not math.isclose(self.material.diameter_m, self.diameter_um * 1e-6):
+            raise ValueError(f"design: material {self.material.key} is not a {self.diameter_um} um wire")
 
     def finger_params(self):
         from sma_mujoco.finger import FingerParams
@@ -46,15 +52,17 @@ class Design:
     def label(self) -> str:
         w, g = "/".join(map(str, self.wires)), "/".join(f"{x:g}" for x in self.gears)
         cool = self.cooling[0] if len(set(self.cooling)) == 1 else "/".join(self.cooling)
-        return (f"{w} x {self.diameter_um} um, G {g}, r {self.pulley_radius_mm:g} mm, L {self.bundle_length_mm:g} mm, "
+        wire = f"{self.diameter_um} um" + ("" if self.material.is_preset else f" ({self.material.key})")
+        return (f"{w} x {wire}, G {g}, r {self.pulley_radius_mm:g} mm, L {self.bundle_length_mm:g} mm, "
                 f"{cool}, {self.controller}")
 
 
-def study_design(controller: str = "apid") -> Design:
-    """The study's hand-sized finger: 15/18/45 × 150 µm, G 1/1.6/1.3, 2.3 mm, 66 mm, natural cooling."""
+def study_design(controller: str = "apid", material: WireMaterial | None = None) -> Design:
+    """The study's hand-sized finger: 15/18/45 × 150 µm, G 1/1.6/1.3, 2.3 mm, 66 mm, natural cooling
+    (``material``: its 150 µm wire, default the preset)."""
     d = STUDY_DESIGN
     return Design(tuple(d["wires"]), tuple(d["gears"]), d["pulley_radius_mm"], d["bundle_length_mm"],
-                  d["diameter_um"], tuple(d["cooling"]), controller)
+                  d["diameter_um"], tuple(d["cooling"]), controller, material)
 
 
 def _round(v: float) -> float:
@@ -84,7 +92,7 @@ def suggest(trial, space: DesignSpace) -> Design:
     diameter = int(_choice(trial, "diameter_um", space.diameter_um))
     cooling = tuple(_choice(trial, f"cooling_{j}", space.cooling) for j in JOINTS)
     controller = _choice(trial, "controller", space.controller)
-    return Design(wires, gears, radius, length, diameter, cooling, controller)
+    return Design(wires, gears, radius, length, diameter, cooling, controller, space.materials[diameter])
 
 
 def params_of(design: Design, space: DesignSpace) -> dict | None:

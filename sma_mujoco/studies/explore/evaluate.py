@@ -43,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sma_mujoco.constants import BUNDLE_LENGTH_M
 from sma_mujoco.control import artifacts
 from sma_mujoco.studies.explore.config import (
     JOINTS,
@@ -54,6 +55,7 @@ from sma_mujoco.studies.explore.config import (
     parse_cooling_label,
 )
 from sma_mujoco.studies.explore.design import Design
+from sma_mujoco.wire.materials import FLEXINOL_150UM, WireMaterial
 
 PENALTY_S = 20.0   # a posture never formed / never reopened: twice the default 10 s release tail
 USABLE_STRAIN_PCT = 3.6  # sizing.SizingRules.max_strain_pct: the bundle's usable stroke
@@ -64,26 +66,22 @@ CONSTRAINTS = ("power_budget_w", "stroke_deg", "wire_temp_c", "palm_space", "nev
 WIRE_COUNT_KEYS = ("wires", "rig.wires", "rig.bias_preload_n", "rig.bias_stiffness_n_m")
 
 
-def safe_temp_c(material) -> float:
-    """The wire's safe temperature: ``WireMaterial.safe_temp_c`` (150 °C, a class constant on
-    the hardening branch); the same 150 °C where this code runs before that lands."""
-    return float(getattr(material, "safe_temp_c", 150.0))
-
-
 # ----------------------------------------------------------------------------- controller models
-def model_path(models_dir: "str | Path", material: str, bundle_length_mm: float, cooling: str, levels: int) -> Path:
-    """Where the bundle model for (diameter, length, cooling, FOD levels) is cached.
+def model_path(models_dir: "str | Path", material: WireMaterial, bundle_length_mm: float, cooling: str,
+               levels: int) -> Path:
+    """Where the bundle model for (wire, length, cooling, FOD levels) is cached (``WireMaterial.key``).
 
     Natural cooling at 150 µm × 66 mm with the shipped levels is the shipped 45-wire DIP
     artifact (``sma_mujoco/data``), identified on the same rig at the same wire count."""
     from sma_mujoco.control import identify
 
-    if (material, float(bundle_length_mm), cooling, levels) == ("150um", 66.0, "none", identify.DEFAULT_LEVELS):
+    if (material, float(bundle_length_mm), cooling, levels) == (FLEXINOL_150UM, BUNDLE_LENGTH_M * 1e3, "none",
+                                                                identify.DEFAULT_LEVELS):
         shipped = artifacts.shipped_identification_path("dip", REFERENCE_WIRES, material)
         if shipped.exists():
             return shipped
     tag = re.sub(r"[^A-Za-z0-9_.-]", "_", cooling.replace("/", "per"))
-    return Path(models_dir) / f"bundle_{material}_{bundle_length_mm:g}mm_{tag}_{levels}lv.json"
+    return Path(models_dir) / f"bundle_{material.key}_{bundle_length_mm:g}mm_{tag}_{levels}lv.json"
 
 
 @contextlib.contextmanager
@@ -111,7 +109,7 @@ def _onset_current_a(material) -> float:
                   0.05 * material.max_current_a, material.max_current_a)
 
 
-def local_grids_ma(material: str) -> dict:
+def local_grids_ma(material: WireMaterial) -> dict:
     """The warm operating points of the local step tests for a wire other than 150 µm.
 
     ``identify`` writes them for a 400 mA wire and scales them by I_max/0.4 A; a 300 µm wire's
@@ -120,9 +118,8 @@ def local_grids_ma(material: str) -> dict:
     so the default grid would put every operating point above the knee and leave no valid local
     model.  The grids are rescaled by that ratio (nothing changes for 150 µm)."""
     from sma_mujoco.control import identify
-    from sma_mujoco.wire.materials import get_material
 
-    mat, ref = get_material(material), get_material("150um")
+    mat, ref = material, FLEXINOL_150UM
     if mat.diameter_m == ref.diameter_m:
         return {}
     s = (_onset_current_a(mat) / _onset_current_a(ref)) / (mat.max_current_a / ref.max_current_a)
@@ -130,9 +127,9 @@ def local_grids_ma(material: str) -> dict:
             "local_cooling_ma": [m * s for m in identify.LOCAL_COOLING_MA]}
 
 
-def bundle_model(models_dir, material: str, bundle_length_mm: float, cooling: str, levels: int,
+def bundle_model(models_dir, material: WireMaterial, bundle_length_mm: float, cooling: str, levels: int,
                  progress=None):
-    """The identified model of a bundle of this diameter, length and cooling (any wire count).
+    """The identified model of a bundle of this wire, length and cooling (any wire count).
 
     Identified on first use (at :data:`REFERENCE_WIRES` wires on ``artifacts.bundle_rig`` with
     that length and cooling) and always *loaded from the file*, so that a run that identified
@@ -145,12 +142,11 @@ def bundle_model(models_dir, material: str, bundle_length_mm: float, cooling: st
         with _lock(path):
             if not path.exists():
                 if progress:
-                    progress(f"identifying the {material} x {bundle_length_mm:g} mm bundle with cooling {cooling} "
+                    progress(f"identifying the {material.key} x {bundle_length_mm:g} mm bundle with cooling {cooling} "
                              f"({levels} levels) into {path}")
                 rig = artifacts.bundle_rig(REFERENCE_WIRES, material, bundle_length_m=bundle_length_mm / 1e3,
                                          cooling=parse_cooling_label(cooling))
-                identify.identify(levels=levels, wires=REFERENCE_WIRES, material=material, testbed=Testbed(rig),
-                                  **local_grids_ma(material)).save(path)
+                identify.identify(levels=levels, testbed=Testbed(rig), **local_grids_ma(material)).save(path)
     key = str(path)
     if key not in _loaded:
         _loaded[key] = identify.load_identification(path)
@@ -208,7 +204,6 @@ def evaluate(design: Design, evaluation: Evaluation, constraints: Constraints, m
     from sma_mujoco.control.controller import ControllerOptions
     from sma_mujoco.finger import trajectories
     from sma_mujoco.studies import rollout, tipforce
-    from sma_mujoco.wire.materials import get_material
 
     t0 = time.perf_counter()
     params = design.finger_params()
@@ -240,7 +235,7 @@ def evaluate(design: Design, evaluation: Evaluation, constraints: Constraints, m
                   "power_w": float(tips["total_power_w"]), "formation_fast_s": float(formation),
                   "release_lag_s": float(release)}
     stroke = stroke_margins_deg(design, trajectories.posture_names())
-    t_safe = safe_temp_c(get_material(design.material))
+    t_safe = design.material.safe_temp_c
     cons = {"power_budget_w": objectives["power_w"] - constraints.power_budget_w,
             "stroke_deg": max(stroke.values()),
             "wire_temp_c": hottest - t_safe,

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from sma_mujoco.io import atomic_path, write_json_atomic
@@ -251,7 +251,7 @@ def top_designs(out: Path, picked: list[Row], cfg: ExploreConfig, progress=None)
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for rank, r in enumerate(picked):
-        d = r.as_design()
+        d = replace(r.as_design(), material=cfg.space.materials[r.design["diameter_um"]])
         params = d.finger_params()
         identifications = design_models(d, out.parent / "identifications", cfg.evaluation.identify_levels)
         if progress:

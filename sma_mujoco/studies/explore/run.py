@@ -67,7 +67,7 @@ def baseline_result(study, cfg: ExploreConfig, models_dir: Path, progress: Calla
 
     if progress:
         progress("measuring the study's 15/18/45 design (outside the design space, so not a trial)")
-    d = study_design(cfg.space.controller[0])
+    d = study_design(cfg.space.controller[0], cfg.space.materials[150])
     res = evaluate(d, cfg.evaluation, cfg.constraints, models_dir, progress)
     out = {"design": d.to_json(), "objectives": res["objectives"], "trial": None}
     study.set_user_attr("baseline_result", out)

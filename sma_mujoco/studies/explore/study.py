@@ -150,7 +150,7 @@ def open_study(cfg: ExploreConfig, storage_url: str, name: str, seed: int, progr
     study.set_user_attr("config", cfg.fingerprint())
     study.set_user_attr("objectives", list(cfg.study.objectives))
     study.set_user_attr("source", str(cfg.source))
-    baseline = params_of(study_design(cfg.space.controller[0]), cfg.space)
+    baseline = params_of(study_design(cfg.space.controller[0], cfg.space.materials[150]), cfg.space)
     if baseline is not None:
         study.enqueue_trial(baseline, user_attrs={"baseline": True})
     return study, True

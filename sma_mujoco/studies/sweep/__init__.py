@@ -38,8 +38,9 @@ with four tables:
   ``wires``, ``gear``, ``return_stiffness_nm``, ``joint_damping_nms`` (the viscous
   pin friction) as a number or a per-joint table (``{mcp, pip, dip}``; joints left
   out keep the default), ``pulley_radius_m``, ``passive_radius_m``,
-  ``bundle_length_m``, ``rest_stress_pa``, ``bias_stiffness_n_m``, ``material``,
-  ``orientation``;
+  ``bundle_length_m``, ``rest_stress_pa``, ``bias_stiffness_n_m``, ``material``
+  (a preset name or a material TOML file, relative to the config's directory; parsed
+  with the config; default: ``--material``, else the 150 µm preset), ``orientation``;
 * ``controller`` — ``kind`` (``apid`` | ``pid`` | ``ip``) and ``options``
   (:class:`~sma_mujoco.control.controller.ControllerOptions`: ``rate_hz``,
   ``noise_std``, ``filter_cutoff_hz``, ``i_max_a``; its seed is the case's seed);
@@ -76,8 +77,9 @@ running cases finish, keeps every finished row and prints how to resume; a
 second Ctrl-C terminates the workers at once.
 
 The case id is the first 16 hex digits of the SHA-256 of the case's canonical
-JSON (the four tables as written, after merging, plus posture, pace and seed;
-the variant's name is a label, not part of it).  Defaults are not written into
+JSON (the four tables as written, after merging, plus posture, pace and seed, and
+the wire's ``WireMaterial.key`` when it is not the preset the tables name: a TOML
+file's constants or ``--material``; the variant's name is a label, not part of it).  Defaults are not written into
 it: after changing the model's code, sweep into a fresh ``OUT``.
 
 One module per job:

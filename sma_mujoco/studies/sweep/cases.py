@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from sma_mujoco import finger
+from sma_mujoco.constants import DEFAULT_MATERIAL_NAME
 from sma_mujoco.studies.sweep.config import (
     CASE_TABLES,
     ConfigError,
@@ -62,9 +63,16 @@ def _prune(tables: dict) -> dict:
 
 
 def case_id(case: dict) -> str:
-    """Stable id: SHA-256 of the canonical JSON of what the case depends on."""
+    """Stable id: SHA-256 of the canonical JSON of what the case depends on.
+
+    A case's wire (``case["material"]``, parsed by :func:`expand`) other than the preset its
+    tables name (or the default one) adds its ``WireMaterial.key``: a TOML file's constants,
+    or ``sweep --material``, are part of the id, the preset cases keep theirs."""
     key = {k: case[k] for k in ("posture", "pace", "seed")}
     key.update({t: case.get(t, {}) for t in CASE_TABLES})
+    material = case.get("material")
+    if material is not None and material.key != case.get("design", {}).get("material", DEFAULT_MATERIAL_NAME):
+        key["material"] = material.key
     text = json.dumps(_prune(key), sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()[:ID_DIGITS]
 
@@ -84,8 +92,10 @@ def expand(config: SweepConfig) -> list[dict]:
             tables = _prune(tables)
             grid = {".".join(path): value for (path, _), value in zip(config.grid, point)}
             for posture, pace, seed in itertools.product(config.postures, config.paces, config.seeds):
+                written = tables.get("design", {}).get("material")
                 case = {"variant": name, "posture": posture, "pace": pace, "seed": seed,
-                        **{t: tables.get(t, {}) for t in CASE_TABLES}, "grid": grid}
+                        **{t: tables.get(t, {}) for t in CASE_TABLES}, "grid": grid,
+                        "material": config.material if written is None else config.materials[written]}
                 case["id"] = case_id(case)
                 if case["id"] in seen:
                     raise ConfigError(f"{config.source}: {case_label(case)} and {case_label(seen[case['id']])} are the same "
@@ -156,7 +166,7 @@ class ResolvedCase:
 
     @property
     def bundles(self) -> list[tuple]:
-        """(joint, wires, material) of each bundle, the key of its controller artifact."""
+        """(joint, wires, material) of each bundle, the key of its controller artifact (a ``WireMaterial``)."""
         return [(j, self.params.wires[j], self.params.material) for j in finger.JOINTS]
 
     def to_dict(self) -> dict:
@@ -171,6 +181,10 @@ def resolve(case: dict) -> ResolvedCase:
 
     defaults = finger.FingerParams()
     design = {k: _per_joint_with_defaults(k, v, getattr(defaults, k)) for k, v in case.get("design", {}).items()}
+    if "material" in case:
+        design["material"] = case["material"]   # the WireMaterial expand() parsed for the case
+    elif "material" in design:
+        raise ValueError("design.material: a case from expand() carries its parsed material")
     params = finger.FingerParams(**design)
     ctl = case.get("controller", {})
     options = ControllerOptions(seed=case["seed"], **ctl.get("options", {}))

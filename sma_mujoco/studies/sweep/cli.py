@@ -1,6 +1,7 @@
 """``sma-finger sweep``: parse, check everything that can be refused before a file is made, run, print."""
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from sma_mujoco.studies import parallel
@@ -19,7 +20,7 @@ def add_cli(sub) -> None:
                                    "(or a Ray cluster) and append each result to OUT/results.csv and "
                                    "OUT/results.jsonl as it finishes; rerun on the same OUT to resume.  "
                                    "Exit status 1 when any case ended in an error.")
-    from sma_mujoco.cli import positive_int
+    from sma_mujoco.cli import add_material_argument, positive_int
 
     p.add_argument("config", metavar="CONFIG.toml", help="sweep config (format: pydoc sma_mujoco.studies.sweep)")
     p.add_argument("--workers", type=positive_int, default=None, metavar="W",
@@ -27,6 +28,7 @@ def add_cli(sub) -> None:
     p.add_argument("--out", metavar="DIR", help="output directory (default: runs/sweeps/<config name>)")
     p.add_argument("--backend", choices=parallel.BACKENDS, default="local", help="local processes or Ray")
     p.add_argument("--address", metavar="ADDR", help="Ray cluster address (with --backend ray)")
+    add_material_argument(p, "the wire of the cases whose design sets no material")
     p.add_argument("--retry-errors", action="store_true", help="rerun the cases that ended in an error")
     p.add_argument("--yes", action="store_true",
                    help=f"start even if more than {CONFIRM_ABOVE_CASES} cases are to run (the sweep prints "
@@ -39,7 +41,7 @@ def cmd_sweep(args) -> int:
     from sma_mujoco.io import check_output_dir
 
     # everything that can be refused is refused before a file is made
-    config = load_config(args.config)
+    config = dataclasses.replace(load_config(args.config), material=args.material)
     out = Path(args.out) if args.out else Path("runs") / "sweeps" / Path(args.config).stem
     check_output_dir(out, "--out")
     if args.address is not None and args.backend != "ray":

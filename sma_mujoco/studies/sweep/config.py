@@ -29,6 +29,7 @@ from pydantic import (
 from sma_mujoco import finger
 from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.finger import trajectories
+from sma_mujoco.wire.materials import DEFAULT_MATERIAL, WireMaterial, parse_material
 
 SECTIONS = ("sweep", "base", "grid", "variant")
 SWEEP_KEYS = ("postures", "paces", "seeds")
@@ -247,6 +248,10 @@ class SweepConfig:
     variants: tuple            # ((name or None, tables), ...)
     grid: tuple                # ((path, values), ...)
     source: str = "<config>"
+    #: every ``design.material`` the config writes (a preset name or a TOML file), parsed
+    materials: dict = dataclasses.field(default_factory=dict)
+    #: the wire of the cases whose design sets none (``sweep --material``)
+    material: WireMaterial = DEFAULT_MATERIAL
 
 
 def parse_config(data: dict, source: str = "<config>") -> SweepConfig:
@@ -311,7 +316,29 @@ def parse_config(data: dict, source: str = "<config>") -> SweepConfig:
                 if _overlaps(g_path, v_path):
                     raise ConfigError(f"{where}: grid '{'.'.join(g_path)}' and variant {name!r} both set "
                                       f"'{'.'.join(v_path)}' (set it in one place)")
-    return SweepConfig(tuple(postures), tuple(paces), tuple(seeds), base, tuple(variants), tuple(axes), source)
+    materials = _materials(where, base, variants, axes)
+    return SweepConfig(tuple(postures), tuple(paces), tuple(seeds), base, tuple(variants), tuple(axes), source,
+                       materials)
+
+
+def _materials(where: str, base: dict, variants: list, axes: list) -> dict[str, WireMaterial]:
+    """Each ``design.material`` written in the config, parsed once (a relative TOML file is
+    taken from the config's directory); an error names the config, the place and the file's key."""
+    places = [("base", base.get("design", {}).get("material"))]
+    places += [(f"variant {name!r}" if name else f"variant #{k + 1}", v.get("design", {}).get("material"))
+               for k, (name, v) in enumerate(variants)]
+    places += [(f"grid 'design.material'[{k}]", text) for path, values in axes if path == ("design", "material")
+               for k, text in enumerate(values)]
+    base_dir = Path(where).parent if where != "<config>" else None
+    out = {}
+    for place, text in places:
+        if text is None or text in out:
+            continue
+        try:
+            out[text] = parse_material(text, where="design.material", base_dir=base_dir)
+        except (ValueError, OSError) as exc:
+            raise ConfigError(f"{where}: {place}: {' '.join(str(exc).split())}") from None
+    return out
 
 
 def load_config(path: "str | Path") -> SweepConfig:

@@ -155,7 +155,8 @@ def _fan_out(runnable, models_dir: Path, workers, backend, address, record, say,
     """Run the cases; each bundle with neither a shipped nor a cached controller model is
     identified once, first in the queue, while the cases that do not need it already run.
     The cases that need it follow; if its identification failed, they are error rows."""
-    missing = sorted({k for _, r in runnable for k in r.bundles if not artifacts.identification_path(*k, models_dir).exists()})
+    missing = sorted({k for _, r in runnable for k in r.bundles if not artifacts.identification_path(*k, models_dir).exists()},
+                     key=lambda k: (k[0], k[1], k[2].key))
     needs = [(c, [k for k in r.bundles if k in missing]) for c, r in runnable]
     first = [{"identify": {"joint": j, "wires": n, "material": m,
                            "out": str(artifacts.identification_path(j, n, m, models_dir))}} for j, n, m in missing]
@@ -163,7 +164,7 @@ def _fan_out(runnable, models_dir: Path, workers, backend, address, record, say,
     if missing:
         models_dir.mkdir(parents=True, exist_ok=True)
         say(f"identifying {len(missing)} bundle model(s) into {models_dir}: "
-            + ", ".join(f"{j.upper()} {n} x {m}" for j, n, m in missing))
+            + ", ".join(f"{j.upper()} {n} x {m.key}" for j, n, m in missing))
     failed = {}
 
     def take(res: parallel.CaseResult, job: dict) -> None:
@@ -173,9 +174,9 @@ def _fan_out(runnable, models_dir: Path, workers, backend, address, record, say,
         j, n, m = (job["identify"][k] for k in ("joint", "wires", "material"))
         if res.ok:
             summary.identified += 1
-            say(f"identified the {j.upper()} bundle ({n} x {m}) in {res.wall_s:.1f} s")
+            say(f"identified the {j.upper()} bundle ({n} x {m.key}) in {res.wall_s:.1f} s")
         else:
-            failed[(j, n, m)] = f"identifying the {j.upper()} bundle ({n} x {m}) failed: {res.error}"
+            failed[(j, n, m)] = f"identifying the {j.upper()} bundle ({n} x {m.key}) failed: {res.error}"
             say(failed[(j, n, m)])
 
     fn = functools.partial(sweep_job, models_dir=str(models_dir))
