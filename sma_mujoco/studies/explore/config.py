@@ -26,7 +26,7 @@ Format (every table optional; ``tasks/explore_example.toml``)::
     pulley_radius_mm = [1.5, 3.5]
     pulley_radius_step_mm = 0.1
     bundle_length_mm = [50, 58, 66]   # choices; the palm holds at most 66 mm
-    diameter_um = [150, 300]          # choices
+    diameter_um = [150, 300]          # choices: the Flexinol presets (explore --material FILE replaces its diameter's)
     controller = ["apid"]             # choices among apid, apid-study, pid, ip
     cooling = ["none", "heat_sink", { kind = "forced_air", air_speed_m_s = 0.3 }]  # choices, per bundle
 
