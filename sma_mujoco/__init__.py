@@ -5,7 +5,9 @@ Data flow, one subpackage per stage (the model: ``docs/model.md``):
   -> bundle (the MuJoCo actuator: callbacks, state in mjData.act, readouts)
   -> testbed / finger (MJCF models) -> control (identification, inverse Preisach + a-PID)
   -> sim (metrics) -> studies (rollouts, limits, tip force, bench, sweeps) -> viz (plots, rerun).
-``cli`` is the ``sma-finger`` command, ``io`` the atomic output files.
+``cli`` is the ``sma-finger`` command, ``io`` the atomic output files, ``constants`` the values
+every stage shares (the default wire, the palm's bundle length).  A wire is parsed once where it
+enters (``wire.materials.parse_material``) and travels as one ``WireMaterial``.
 """
 import hashlib as _hashlib
 import os as _os

@@ -58,7 +58,6 @@ def _warn_overheating(report: dict) -> None:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """The main job on built-in defaults; writes everything under OUT/<timestamp>/."""
-    from sma_mujoco.control.artifacts import CACHE_DIR, load_bundle_identifications
     from sma_mujoco.finger import FingerParams, trajectories
     from sma_mujoco.studies import rollout, tipforce
 
@@ -70,7 +69,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     interrupts.set_hint(f"what finished is in {out}")
     _progress(f"grip cycles: all postures x paces under a-PID -> {out}")
     rrd = out / "grip_cylindrical_medium.rrd"
-    identifications = load_bundle_identifications(params, CACHE_DIR, make_missing=True, progress=_progress)
+    identifications = bundle_identifications(params)
     result = rollout.run_many(trajectories.posture_names(), trajectories.pace_names(), "apid", params=params,
                               identifications=identifications, plots_dir=out / "plots", progress=_progress)
     if result.get("interrupted"):
@@ -152,6 +151,27 @@ def add_material_argument(parser: argparse.ArgumentParser, what: str = "every bu
     parser.add_argument("--material", type=material_arg, default=default, metavar="NAME|FILE.toml",
                         help=f"{what}: a preset (150um, 300um) or a TOML file of overrides (pydoc "
                              f"sma_mujoco.wire.materials)" + (f"; default {default}" if default else ""))
+
+
+def bundle_identifications(params) -> list:
+    """The controller models of a finger's bundles for a command: shipped, or cached under
+    ``runs/controllers/``, or identified there now (with a progress bar; a few minutes each, once)."""
+    from sma_mujoco.control import artifacts
+    from sma_mujoco.control import identify as idf
+
+    missing = artifacts.missing_identifications(params, artifacts.CACHE_DIR)
+    if not missing:
+        return artifacts.load_bundle_identifications(params, artifacts.CACHE_DIR)
+    per_bundle = idf.DEFAULT_LEVELS + len(idf.LOCAL_HEATING_MA) + len(idf.LOCAL_COOLING_MA) + \
+        len(idf.DEFAULT_STEP_CURRENTS_MA)
+    with progress.Progress(len(missing) * per_bundle, "identify", "steps") as bar:
+        def say(msg: str) -> None:
+            if msg.startswith("identifying the "):
+                bar.say(msg)
+                bar.working_on(msg.split(" on the test bed")[0].removeprefix("identifying the "))
+            else:
+                bar.advance(1, msg)
+        return artifacts.load_bundle_identifications(params, artifacts.CACHE_DIR, make_missing=True, progress=say)
 
 
 def name_list(text: str, valid, what: str, option: str) -> list[str]:

@@ -94,17 +94,24 @@ def test_a_modified_150um_never_reuses_the_preset_identifications(tmp_path, modi
         artifacts.load_bundle_identifications(changed, tmp_path)
 
 
-def test_missing_identifications_are_made_once_into_the_cache(tmp_path, modified, monkeypatch):
-    made = []
+@pytest.fixture
+def made(monkeypatch):
+    """``artifacts.identify_bundle`` standing for the minutes-long identification: the shipped
+    artifact of the bundle, re-labelled with the wire; the calls are recorded."""
+    calls = []
 
     def fake_identify_bundle(joint, wires, levels=21, material=DEFAULT_MATERIAL, out=None, progress=None):
-        """Stands for the minutes-long identification: the shipped artifact, re-labelled with the wire."""
-        made.append((joint, wires, material.key))
+        calls.append((joint, wires, material.key))
         data = json.loads(artifacts.shipped_identification_path(joint, wires).read_text())
         data["plant"]["material"] = dataclasses.asdict(material)
+        out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(data))
 
     monkeypatch.setattr(artifacts, "identify_bundle", fake_identify_bundle)
+    return calls
+
+
+def test_missing_identifications_are_made_once_into_the_cache(tmp_path, modified, made):
     params = finger.FingerParams(material=modified)
     said = []
     models = artifacts.load_bundle_identifications(params, tmp_path, make_missing=True, progress=said.append)
@@ -115,6 +122,14 @@ def test_missing_identifications_are_made_once_into_the_cache(tmp_path, modified
     assert len(made) == 3                                           # cached: nothing identified again
     assert sorted(p.name for p in tmp_path.glob("controller_finger_*")) == sorted(
         f"controller_finger_{j}_{params.wires[j]}x{modified.key}.json" for j in finger.JOINTS)
+
+
+def test_the_commands_identify_a_new_wire_into_runs_controllers(tmp_path, modified, made, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    models = cli.bundle_identifications(finger.FingerParams(material=modified))
+    assert [m.material for m in models] == [modified] * 3 and len(made) == 3
+    assert len(list((tmp_path / "runs" / "controllers").glob(f"*x{modified.key}.json"))) == 3
+    assert len(cli.bundle_identifications(finger.FingerParams())) == 3 and len(made) == 3  # the preset: shipped
 
 
 def test_the_identification_artifact_is_parsed_into_its_material():

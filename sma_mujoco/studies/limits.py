@@ -211,13 +211,12 @@ def add_cli(sub) -> None:
 
 
 def cmd_limits(args: argparse.Namespace) -> int:
-    from sma_mujoco.control.artifacts import CACHE_DIR, load_bundle_identifications
+    from sma_mujoco.cli import bundle_identifications
     from sma_mujoco.io import write_json_atomic
 
-    say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
     params = finger.FingerParams(material=args.material)
-    identifications = load_bundle_identifications(params, CACHE_DIR, make_missing=True, progress=say)
-    result = limits(params, identifications, progress=say)
+    identifications = bundle_identifications(params)
+    result = limits(params, identifications, progress=lambda msg: print(msg, file=sys.stderr, flush=True))
     print(format_table(result))
     if args.json:
         write_json_atomic(args.json, result)

@@ -25,7 +25,7 @@ from numba import njit
 from sma_mujoco import finger, sim
 from sma_mujoco.bundle.actuator import check_clamps
 from sma_mujoco.control import controller as ctl
-from sma_mujoco.control.artifacts import CACHE_DIR, load_bundle_identifications
+from sma_mujoco.control.artifacts import load_bundle_identifications
 from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.finger import trajectories
 from sma_mujoco.sim import metrics
@@ -398,7 +398,7 @@ def add_cli(sub) -> None:
 
 def cmd_rollout(args) -> int:
     from sma_mujoco import interrupts, progress
-    from sma_mujoco.cli import name_list
+    from sma_mujoco.cli import bundle_identifications, name_list
     from sma_mujoco.io import check_output_dir, check_output_file, write_json_atomic
 
     postures = name_list(args.posture, trajectories.posture_names(), "posture", "--posture")
@@ -413,8 +413,8 @@ def cmd_rollout(args) -> int:
     for path in rrd_paths(args.rrd, [(p, s) for p in postures for s in paces]):
         check_output_file(path, "--rrd")
     params = finger.FingerParams(material=args.material)
+    identifications = bundle_identifications(params)
     with progress.Progress(len(postures) * len(paces), "rollout", "grip cycles") as bar:
-        identifications = load_bundle_identifications(params, CACHE_DIR, make_missing=True, progress=bar.say)
         result = run_many(postures, paces, args.controller, seed=args.seed, params=params, rrd=args.rrd,
                           plots_dir=Path(args.plots) if args.plots else None, progress=bar.say, bar=bar,
                           with_limits=not args.no_limits, options=options, identifications=identifications,
