@@ -75,7 +75,7 @@ from sma_mujoco.sim.loop import Constant
 from sma_mujoco.testbed import SAMPLE_HZ, RigConfig, Testbed
 from sma_mujoco.testbed.characterize import crossing_time
 from sma_mujoco.wire import heat
-from sma_mujoco.wire.materials import WireMaterial
+from sma_mujoco.wire.materials import DEFAULT_MATERIAL, WireMaterial
 from sma_mujoco.wire.preisach import EverettTable, Preisach
 
 #: Bump when the artifact layout or the protocol changes meaning.
@@ -704,8 +704,7 @@ def identify(levels: int = DEFAULT_LEVELS, wires: int | None = None, material: W
     (default the 150 µm preset); with a ``testbed`` the wire count and the material are its own,
     and a ``wires`` or ``material`` that differs from them is an error."""
     if testbed is None:
-        tb = Testbed(wires=8 if wires is None else wires,
-                     **({} if material is None else {"material": material}))
+        tb = Testbed(wires=8 if wires is None else wires, material=material or DEFAULT_MATERIAL)
     else:
         tb = testbed
         if wires is not None and wires != tb.config.wires:
