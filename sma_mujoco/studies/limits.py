@@ -216,7 +216,8 @@ def cmd_limits(args: argparse.Namespace) -> int:
 
     params = finger.FingerParams(material=args.material)
     identifications = bundle_identifications(params)
-    result = limits(params, identifications, progress=lambda msg: print(msg, file=sys.stderr, flush=True))
+    result = limits(params=params, identifications=identifications,
+                    progress=lambda msg: print(msg, file=sys.stderr, flush=True))
     print(format_table(result))
     if args.json:
         write_json_atomic(args.json, result)
