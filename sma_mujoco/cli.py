@@ -140,7 +140,7 @@ def material_arg(text: str):
     from sma_mujoco.wire.materials import parse_material
 
     try:
-        return parse_material(text, where="--material")
+        return parse_material(text, where="")  # argparse names the flag
     except (ValueError, OSError) as exc:
         raise argparse.ArgumentTypeError(" ".join(str(exc).split())) from None
 

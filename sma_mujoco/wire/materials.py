@@ -241,19 +241,21 @@ def load_material(path: "str | Path") -> WireMaterial:
 def parse_material(text: str, *, where: str = "--material", base_dir: "str | Path | None" = None) -> WireMaterial:
     """A preset name (``150um``, ``300um``) or a TOML file of overrides (:func:`load_material`).
 
-    ``where`` names the flag or key in the errors; a relative file name is taken from
-    ``base_dir`` when given (a config's own directory), else from the working directory."""
+    ``where`` names the flag or key in the errors (empty: the caller names it); a relative file
+    name is taken from ``base_dir`` when given (a config's own directory), else from the working
+    directory."""
+    at = f"{where} " if where else ""
     if not isinstance(text, str) or not text:
-        raise ValueError(f"{where}: expected a preset ({', '.join(sorted(PRESETS))}) or a .toml file, got {text!r}")
+        raise ValueError(f"{at}expected a preset ({', '.join(sorted(PRESETS))}) or a .toml file, got {text!r}")
     if text in PRESETS:
         return PRESETS[text]
     path = Path(text)
     if base_dir is not None and not path.is_absolute():
         path = Path(base_dir) / path
     if path.suffix != ".toml" and not path.exists():
-        raise ValueError(f"{where} {text!r}: not a preset ({', '.join(sorted(PRESETS))}) nor a .toml file")
+        raise ValueError(f"{at}{text!r}: not a preset ({', '.join(sorted(PRESETS))}) nor a .toml file")
     if not path.is_file():
-        raise FileNotFoundError(f"{where} {text}: no such material file")
+        raise FileNotFoundError(f"{at}{path}: no such material file")
     try:
         return load_material(path)
     except UnicodeDecodeError as exc:
