@@ -143,8 +143,9 @@ def _process_identity(pid: int) -> str | None:
     return fields[19]
 
 
-def _die_with_parent(parent_pid: int) -> None:
-    """Exit this worker as soon as ``parent_pid`` (the process that made the pool) is gone."""
+def die_with_parent(parent_pid: int) -> None:
+    """Exit this worker as soon as ``parent_pid`` (the process that started it) is gone: SIGKILL
+    from the kernel when the process that forked it dies (Linux), and a watchdog thread."""
     if sys.platform.startswith("linux"):
         try:  # the forkserver that forked us: SIGKILL when it dies
             libc = ctypes.CDLL(None, use_errno=True)
@@ -170,7 +171,7 @@ def _init_local_worker(parent_pid: int | None = None) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     if parent_pid is not None:
-        _die_with_parent(parent_pid)
+        die_with_parent(parent_pid)
     prepare_worker()
 
 

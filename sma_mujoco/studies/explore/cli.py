@@ -2,10 +2,12 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 
-from sma_mujoco.cli import nonnegative_int, positive_int
+from sma_mujoco.cli import int_range, positive_int
+from sma_mujoco.studies.explore.config import MAX_SEED
 
 EPILOG = """\
 example (the small example study, about 3 minutes on 2 cores):
@@ -46,7 +48,8 @@ def add_cli(sub) -> None:
     p.add_argument("--study", metavar="NAME", help="study name (default: the config's [study] name or file stem)")
     p.add_argument("--json", metavar="PATH", help="also write the front JSON (the contract) here")
     p.add_argument("--out", metavar="DIR", help="run directory (default: runs/explore-<timestamp>)")
-    p.add_argument("--seed", type=nonnegative_int, metavar="S", help="sampler seed (default: the config's, 0)")
+    p.add_argument("--seed", type=int_range(0, MAX_SEED), metavar="S",
+                   help=f"sampler seed, 0..{MAX_SEED} (default: the config's, 0)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_explore)
 
@@ -64,7 +67,7 @@ def cmd_explore(args: argparse.Namespace) -> int:
     from sma_mujoco import interrupts
 
     cfg = config.load(args.config)
-    out = args.out or str(default_out())
+    out = args.out if args.out is not None else str(default_out())   # --out '' is refused, not the default
     hint = f"sma-finger explore {args.config} --out {out}" + (" --storage URL" if args.storage else "") + \
            (f" --study {args.study}" if args.study else "")
     # what sma-finger's Ctrl-C/SIGTERM line says: the completed trials are in the study database
@@ -78,7 +81,8 @@ def cmd_explore(args: argparse.Namespace) -> int:
         # one line from sma-finger's interrupt handler (exit 130/143), with what was kept
         interrupts.set_hint(f"{exc.done} of {exc.target} trials completed in {st.display_url(exc.storage_url)} "
                             f"(study {exc.name!r}); resume with: {hint}")
-        raise KeyboardInterrupt from None
+        # the signal that stopped it decides the line and the exit code (SIGTERM: 143, Ctrl-C: 130)
+        raise interrupts.Interrupted(interrupts.signal_number() or signal.SIGINT) from None
     c = res["contract"]
     print(f"study {c['study']['name']!r} ({c['study']['storage']}): {c['study']['trials_completed']} trials completed, "
           f"{len(c['front'])} designs on the front")

@@ -78,6 +78,7 @@ VERDICT_POSTURE = "cylindrical"  # tipforce.VERDICT_POSTURE: the grip of Table 3
 STUDY_DESIGN = {"wires": (15, 18, 45), "gears": (1.0, 1.6, 1.3), "pulley_radius_mm": 2.3,
                 "bundle_length_mm": 66.0, "diameter_um": 150, "cooling": ("none", "none", "none")}
 HEAT_SINK_DEFAULT_W_K = 2.666e-3  # heat.HEAT_SINK_ALUMINIUM_W_K (checked in tests)
+MAX_SEED = 2**32 - 1             # the samplers' seeds are numpy's 32-bit seeds
 
 
 class ConfigError(ValueError):
@@ -142,7 +143,7 @@ class _StudyTable(BaseModel):
     objectives: Annotated[list[Literal[tuple(OBJECTIVES)]], Field(min_length=2, max_length=4)] = list(DEFAULT_OBJECTIVES)
     sampler: Literal[SAMPLERS] = "tpe"
     trials: Annotated[int, Field(strict=True, ge=1)] = 40
-    seed: Annotated[int, Field(strict=True, ge=0)] = 0
+    seed: Annotated[int, Field(strict=True, ge=0, le=MAX_SEED)] = 0
     startup_trials: Annotated[int, Field(strict=True, ge=1)] = 10
     population: Annotated[int, Field(strict=True, ge=2)] = 20
     top: Annotated[int, Field(strict=True, ge=0)] = 3
@@ -340,6 +341,14 @@ def _range(where: str, value, integer: bool, step: float | None = None):
     return IntVar(int(lo), int(hi)) if integer else FloatVar(float(lo), float(hi), step or None)
 
 
+def _check_step(key: str, step: float, range_key: str, var: FloatVar) -> None:
+    """A step wider than its range leaves one value: the variable would be fixed without saying so."""
+    if step and not var.fixed and step > var.high - var.low + 1e-12:
+        raise ConfigError(f"{key}: {step:g} is wider than {range_key} [{var.low:g}, {var.high:g}]: only "
+                          f"{var.low:g} could be drawn; use a step ≤ {var.high - var.low:g}, 0 (continuous), "
+                          f"or one number to fix it")
+
+
 def _per_joint(where: str, value, default, integer: bool, step: float | None = None) -> tuple:
     if isinstance(value, BaseModel):
         value = value.model_dump()
@@ -397,10 +406,14 @@ def _resolve(cfg: _Config, data: dict, source: str) -> ExploreConfig:
         if g.low <= 0:
             fail(f"design.gear{'' if isinstance(d.gear, (float, list)) else '.' + j}",
                  f"a gear ratio must be > 0, got [{g.low}, {g.high}]")
+    for j, g in zip(JOINTS, gear):
+        _check_step("design.gear_step", d.gear_step,
+                    f"design.gear{'' if isinstance(d.gear, (float, list)) else '.' + j}", g)
     radius = _range("design.pulley_radius_mm", d.pulley_radius_mm, integer=False, step=d.pulley_radius_step_mm)
     if radius.low <= 0 or radius.high >= MAX_PULLEY_RADIUS_MM:
         fail("design.pulley_radius_mm", f"must lie in (0, {MAX_PULLEY_RADIUS_MM:g}) mm (the tendon guides sit "
                                         f"6 mm from each joint), got [{radius.low}, {radius.high}]")
+    _check_step("design.pulley_radius_step_mm", d.pulley_radius_step_mm, "design.pulley_radius_mm", radius)
     lengths = tuple(float(v) for v in _as_list(d.bundle_length_mm))
     for k, L in enumerate(lengths):
         if not 0 < L <= PALM_MAX_BUNDLE_LENGTH_MM:

@@ -6,10 +6,10 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from sma_mujoco.io import write_json_atomic
+from sma_mujoco.io import check_output_dir, check_output_file, write_json_atomic
 from sma_mujoco.studies.explore import report
 from sma_mujoco.studies.explore import study as st
-from sma_mujoco.studies.explore.config import ConfigError, ExploreConfig
+from sma_mujoco.studies.explore.config import MAX_SEED, ConfigError, ExploreConfig
 from sma_mujoco.studies.explore.design import study_design
 
 BACKENDS = ("local", "ray")
@@ -90,37 +90,86 @@ def run(cfg: ExploreConfig, *, out: "str | Path | None" = None, trials: int | No
     if isinstance(target, bool) or not isinstance(target, int) or target < 1:
         raise ConfigError(f"--trials must be a positive integer, got {target!r}")
     seed = cfg.study.seed if seed is None else seed
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise ConfigError(f"--seed must be an integer in 0..{MAX_SEED}, got {seed!r}")
     out = Path(out) if out is not None else default_out()
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: exists and is not a directory")
+    check_output_dir(out, "--out")
+    if json_path is not None:
+        check_output_file(json_path, "--json")
     storage_url = storage or st.default_storage(out)
+    if st.in_memory(storage_url):
+        raise ConfigError(f"--storage {storage_url}: an in-memory database lives and dies with the process that "
+                          "opens it: the workers cannot share it and the study cannot be resumed; "
+                          "use sqlite:///FILE or a database server")
     if backend == "ray" and address and storage_url.startswith("sqlite"):
         raise ConfigError("--backend ray with a cluster --address needs a database every node reaches: "
                           "pass --storage postgresql://USER@HOST/DB (a SQLite file is local to this machine)")
-    out.mkdir(parents=True, exist_ok=True)
     name = st.study_name(cfg, name)
     say = progress or (lambda msg: None)
 
-    lock = st.sole_user_lock(storage_url)   # held until this run ends (or its process dies)
+    made = _missing_dirs(out)                       # what a refused run removes again
+    db = st.sqlite_path(storage_url)
+    new_db = db if db is not None and not db.exists() else None
+    out.mkdir(parents=True, exist_ok=True)
+    lock = st.StudyLock(storage_url)   # held until this run ends (or its process dies)
     try:
-        return _run(cfg, out, target, workers, backend, address, storage_url, name, seed, json_path, say, bar, top,
-                    sole_user=lock is not None)
-    finally:
-        if lock is not None:
+        try:
+            study = _open(cfg, storage_url, name, seed, target, say, lock)
+        except BaseException:
             lock.close()
+            _remove_new(new_db, made)
+            raise
+        return _run(study, cfg, out, target, workers, backend, address, storage_url, name, seed, json_path, say,
+                    bar, top)
+    except Exception as exc:
+        failure = st.storage_failure(exc)
+        if failure is None:
+            raise
+        raise st.StorageError(f"--storage {st.display_url(storage_url)}: {failure}") from None
+    finally:
+        lock.close()
 
 
-def _run(cfg: ExploreConfig, out: Path, target: int, workers: int, backend: str, address: str | None,
-         storage_url: str, name: str, seed: int, json_path, say: Callable, bar: bool, top: int | None,
-         sole_user: bool) -> dict:
-    models_dir = out / "identifications"
-    t0 = time.perf_counter()
+def _missing_dirs(path: Path) -> list[Path]:
+    """The directories that ``path.mkdir(parents=True)`` would create, deepest first."""
+    made = []
+    p = path.absolute()
+    while not p.exists() and p != p.parent:
+        made.append(p)
+        p = p.parent
+    return made
+
+
+def _remove_new(db: Path | None, dirs: list[Path]) -> None:
+    """Undo a refused run's traces: the database it began (with its journal and lock file) and the
+    directories it made, when they hold nothing else."""
+    if db is not None:
+        for f in (db, db.with_name(db.name + "-journal"), db.with_name(db.name + "-wal"),
+                  db.with_name(db.name + "-shm"), db.with_name(f".{db.name}.lock")):
+            f.unlink(missing_ok=True)
+    for d in dirs:
+        try:
+            d.rmdir()
+        except OSError:  # not empty (or gone): keep it
+            break
+
+
+def _open(cfg: ExploreConfig, storage_url: str, name: str, seed: int, target: int, say: Callable, lock):
+    """Create or load the study, fail the trials lost by dead processes, then let other runs in."""
     study, created = st.open_study(cfg, storage_url, name, seed, say)
     say(f"study {name!r} in {st.display_url(storage_url)}: {'created' if created else 'resumed'}, "
         f"{st.count(study, 'COMPLETE')} of {target} trials completed"
         + ("; the study's 15/18/45 design is queued as the first trial" if created and st.count(study, "WAITING")
            else ""))
-    st.recover_lost_trials(study, say, sole_user=sole_user)
+    st.recover_lost_trials(study, say, sole_user=lock.sole)
+    lock.share()
+    return study
+
+
+def _run(study, cfg: ExploreConfig, out: Path, target: int, workers: int, backend: str, address: str | None,
+         storage_url: str, name: str, seed: int, json_path, say: Callable, bar: bool, top: int | None) -> dict:
+    models_dir = out / "identifications"
+    t0 = time.perf_counter()
     remaining = max(0, target - st.count(study, "COMPLETE"))
     interrupted = False
     if remaining:
@@ -130,7 +179,7 @@ def _run(cfg: ExploreConfig, out: Path, target: int, workers: int, backend: str,
                 spec = st.WorkerSpec(cfg, storage_url, name, str(models_dir), seed, remaining, target)
                 st.optimize(spec, callbacks=[bar_.update], progress=say)
             else:
-                specs = [st.WorkerSpec(cfg, storage_url, name, str(models_dir), seed + k, n, target,
+                specs = [st.WorkerSpec(cfg, storage_url, name, str(models_dir), seed, n, target,
                                        parent_pid=os.getpid() if backend == "local" else 0, index=k)
                          for k, n in enumerate(st.shares(remaining, workers)) if n > 0]
                 runner = st.run_local_workers if backend == "local" else (
@@ -175,7 +224,8 @@ def _run(cfg: ExploreConfig, out: Path, target: int, workers: int, backend: str,
 
 
 class Interrupted(Exception):
-    """Ctrl-C or SIGTERM during the trials: what was completed is in the storage."""
+    """Ctrl-C or SIGTERM during the trials: what was completed is in the storage (``signum``:
+    the signal, from :func:`sma_mujoco.interrupts.signal_number`)."""
 
     def __init__(self, name: str, storage_url: str, out: Path, done: int, target: int):
         self.name, self.storage_url, self.out, self.done, self.target = name, storage_url, out, done, target

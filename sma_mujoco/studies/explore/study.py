@@ -19,12 +19,16 @@ directory by default (``OUT/study.db``), any SQLAlchemy URL with ``--storage``
 evaluation or objectives is refused).  ``--trials N`` is the number of *completed*
 trials the study should have; a rerun tops it up.  A trial whose process was killed
 stays RUNNING in the database; on restart it is found and failed, and its design
-queued again (``RetryHeartbeatStaleTrialCallback``), so it is neither counted as
-completed nor lost:
+queued again (:func:`requeue`: the parameters it had drawn or was queued with), so it
+is neither counted as completed nor lost.  A trial that a live process runs is never
+failed by another:
 
-* with the default SQLite storage, a run holds a lock beside the database file; a
-  run that gets it is the study's only user, and every RUNNING trial it finds is
-  lost (also one killed before its worker could record itself) and failed at once;
+* with a SQLite storage, every process that uses the study (each run and each of its
+  workers) holds a shared lock on a file beside the database (:class:`StudyLock`;
+  the kernel drops it when the process dies, SIGKILL included).  A run that starts
+  and gets the lock exclusively is the study's only user: every RUNNING trial it
+  finds is lost (also one killed before its worker could record itself) and failed
+  while it holds the lock alone;
 * otherwise, on this host, a RUNNING trial whose worker process (recorded in the
   trial) no longer exists is failed at once;
 * anywhere else (another machine, a Ray node), Optuna's heartbeat: a trial that has
@@ -33,12 +37,23 @@ completed nor lost:
 Ctrl-C fails the trials in flight (Optuna records an interrupted trial as FAIL),
 queues their designs again and stops; nothing completed is lost.
 
+**Concurrent runs.**  Several runs may share one study (the same command twice, on one
+machine or many).  The first to create the schema and the study does it alone (a SQLite
+file: under its lock; a server: the others wait for the study's config to appear);
+``--trials`` stays the study's total: a trial that finds the budget already made by
+the completed trials and the running ones that started before it is dropped (PRUNED,
+``surplus``; a queued design goes back to the queue) and its process stops.  Every
+trial draws its design with its own sampler seed, derived from the study's seed and
+the trial's number (:func:`trial_seed`): two processes never repeat each other's
+draws, and one worker draws the same trials for the same seed.
+
 **Workers.**  ``--workers W`` starts W processes (``spawn``: MuJoCo's callbacks and
 numba's state are per process; threads would not help, the simulation loops hold
-the GIL), each with its own sampler (seed + k) on the shared study — the standard
-Optuna pattern, which is also how several machines join (same ``--storage`` and
+the GIL), each with its own sampler on the shared study — the standard Optuna
+pattern, which is also how several machines join (same ``--storage`` and
 ``--study``).  ``--backend ray`` runs the same worker loop as Ray tasks.  A worker
-dies with its parent.  ``sma_mujoco.studies.parallel``'s pool is not used for them: it is
+dies with its parent at once (SIGKILL from the kernel, or its watchdog): its trial
+stays RUNNING and is recovered by the next run, as above.  ``sma_mujoco.studies.parallel``'s pool is not used for them: it is
 made for many short cases (its workers ignore Ctrl-C and closing it waits for the
 running cases), while a study worker is one long loop that must stop when the run
 is interrupted; the workers do share its per-process preparation
@@ -54,9 +69,12 @@ import sys
 import time
 import warnings
 from dataclasses import dataclass
+from datetime import datetime
 from pathlib import Path
 from typing import Callable
 
+from sma_mujoco import interrupts
+from sma_mujoco.studies.parallel import die_with_parent, prepare_worker
 from sma_mujoco.studies.explore.config import ConfigError, ExploreConfig
 from sma_mujoco.studies.explore.design import params_of, study_design, suggest
 
@@ -64,6 +82,12 @@ HEARTBEAT_S = 30   # a running trial records a heartbeat this often
 GRACE_S = 120      # ... and is stale after this long without one
 MAX_RETRY = 2      # a design whose trial was lost is queued again at most this often
 SQLITE_TIMEOUT_S = 60  # several worker processes on one SQLite file wait for its lock
+CREATE_WAIT_S = 10     # a run that finds a study being created by another waits this long for its config
+RUN_ATTRS = ("worker", "error")  # a trial's attributes that belong to the process that ran it, not the design
+
+
+class StorageError(RuntimeError):
+    """The study database failed while the run used it (a full disk, a lost server): one line."""
 
 
 def _optuna():
@@ -90,13 +114,25 @@ def display_url(url: str) -> str:
         return url
 
 
-def open_storage(url: str):
+def open_storage(url: str, attempts: int = 5):
+    """Optuna's RDB storage of ``url`` (its schema created when the database is new).  Two
+    processes creating the schema at once: the one that loses the race (a duplicate
+    ``alembic_version`` row, a table that now exists) opens it again."""
+    import sqlalchemy.exc
+
     optuna = _optuna()
     kwargs = {"connect_args": {"timeout": SQLITE_TIMEOUT_S}} if url.startswith("sqlite") else {}
     try:
-        return optuna.storages.RDBStorage(
-            url, engine_kwargs=kwargs, heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S,
-            heartbeat_stale_trial_callback=optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=MAX_RETRY))
+        for attempt in range(attempts):
+            try:
+                return optuna.storages.RDBStorage(
+                    url, engine_kwargs=kwargs, heartbeat_interval=HEARTBEAT_S, grace_period=GRACE_S,
+                    heartbeat_stale_trial_callback=requeue)
+            except (sqlalchemy.exc.IntegrityError, sqlalchemy.exc.OperationalError) as exc:
+                racing = isinstance(exc, sqlalchemy.exc.IntegrityError) or "already exists" in str(exc)
+                if not racing or attempt == attempts - 1:
+                    raise
+                time.sleep(0.2 * (attempt + 1))
     except ImportError as exc:
         raise ConfigError(f"--storage {display_url(url)}: the database driver is missing ({exc})") from None
     except Exception as exc:  # noqa: BLE001  (sqlalchemy: a malformed URL, a server that does not answer)
@@ -104,20 +140,109 @@ def open_storage(url: str):
                           f"{type(exc).__name__}: {str(exc).splitlines()[0]}") from None
 
 
-def _requeue(trial) -> None:
-    """Queue an interrupted trial's design again (the parameters it had drawn), as for a lost one."""
+def storage_failure(exc: BaseException) -> str | None:
+    """What the database said, when ``exc`` is the storage failing (SQLAlchemy's error, or
+    Optuna's wrapping of it: "invalid data ... exceeding max length" for a full disk); else None."""
+    import sqlalchemy.exc
+
     optuna = _optuna()
-    frozen = next(t for t in trial.study.get_trials(deepcopy=False) if t.number == trial.number)
-    optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=MAX_RETRY)(trial.study, frozen)
+    seen, e = [], exc
+    while e is not None and e not in seen:
+        seen.append(e)
+        e = e.__cause__ or e.__context__
+    db = [e for e in seen if isinstance(e, sqlalchemy.exc.DBAPIError) and e.orig is not None]
+    if db:
+        orig = db[-1].orig
+        return f"the study database failed: {type(orig).__name__}: {' '.join(str(orig).split())}"
+    if any(isinstance(e, optuna.exceptions.StorageInternalError) for e in seen):
+        return f"the study database failed: {type(seen[-1]).__name__}: {' '.join(str(seen[-1]).split())}"
+    return None
+
+
+def requeue(study, trial) -> bool:
+    """Queue a lost or interrupted trial's design again: a WAITING trial with the parameters it
+    had drawn and the ones it was queued with, its attributes but not those of the process that
+    ran it (:data:`RUN_ATTRS`), ``failed_trial`` naming the original; at most :data:`MAX_RETRY`
+    times per design.  Returns whether it was queued.  (Optuna's ``RetryHeartbeatStaleTrialCallback``
+    copies the dead worker's pid into the copy, which then looks lost while a live worker runs it.)"""
+    optuna = _optuna()
+    system = {"failed_trial": trial.number, **trial.system_attrs}
+    history = [*system.get("retry_history", []), trial.number]
+    if len(history) > MAX_RETRY:
+        return False
+    system["retry_history"] = history
+    study.add_trial(optuna.trial.create_trial(
+        state=optuna.trial.TrialState.WAITING, params=trial.params, distributions=trial.distributions,
+        user_attrs={k: v for k, v in trial.user_attrs.items() if k not in RUN_ATTRS}, system_attrs=system))
+    return True
+
+
+def _frozen(trial):
+    return trial.study._storage.get_trial(trial._trial_id)
+
+
+def trial_seed(seed: int, number: int) -> int:
+    """The sampler seed of trial ``number`` in a study seeded ``seed`` (a 32-bit integer)."""
+    import numpy as np
+
+    return int(np.random.SeedSequence([seed, number]).generate_state(1)[0])
 
 
 def make_sampler(cfg: ExploreConfig, seed: int):
-    """MOTPE (default) or NSGA-II; both read the constraints the objective sets on each trial."""
+    """MOTPE (default) or NSGA-II, seeded per trial (:func:`trial_seed`); both read the constraints
+    the objective sets on each trial."""
     optuna = _optuna()
-    if cfg.study.sampler == "nsga2":
-        return optuna.samplers.NSGAIISampler(seed=seed, population_size=cfg.study.population)
-    return optuna.samplers.TPESampler(seed=seed, multivariate=True, constant_liar=True,
-                                      n_startup_trials=cfg.study.startup_trials)
+
+    def build(trial_seed_: int):
+        if cfg.study.sampler == "nsga2":
+            return optuna.samplers.NSGAIISampler(seed=trial_seed_, population_size=cfg.study.population)
+        return optuna.samplers.TPESampler(seed=trial_seed_, multivariate=True, constant_liar=True,
+                                          n_startup_trials=cfg.study.startup_trials)
+
+    return _trial_seeded_class()(build, seed)
+
+
+_TRIAL_SEEDED = []
+
+
+def _trial_seeded_class():
+    """The sampler class (made once, when Optuna is imported): Optuna's sampler, built anew for each
+    trial with :func:`trial_seed`.  Both samplers keep nothing between trials but their random
+    state; what they learn they read from the study's trials."""
+    if _TRIAL_SEEDED:
+        return _TRIAL_SEEDED[0]
+    optuna = _optuna()
+
+    class TrialSeededSampler(optuna.samplers.BaseSampler):
+        def __init__(self, build: Callable, seed: int):
+            self._build, self._seed = build, seed
+            self._number, self._inner = None, build(seed)
+
+        def _for(self, trial):
+            if trial.number != self._number:
+                self._number, self._inner = trial.number, self._build(trial_seed(self._seed, trial.number))
+            return self._inner
+
+        def infer_relative_search_space(self, study, trial):
+            return self._for(trial).infer_relative_search_space(study, trial)
+
+        def sample_relative(self, study, trial, search_space):
+            return self._for(trial).sample_relative(study, trial, search_space)
+
+        def sample_independent(self, study, trial, param_name, param_distribution):
+            return self._for(trial).sample_independent(study, trial, param_name, param_distribution)
+
+        def before_trial(self, study, trial):
+            self._for(trial).before_trial(study, trial)
+
+        def after_trial(self, study, trial, state, values):
+            self._for(trial).after_trial(study, trial, state, values)
+
+        def reseed_rng(self) -> None:
+            self._inner.reseed_rng()
+
+    _TRIAL_SEEDED.append(TrialSeededSampler)
+    return TrialSeededSampler
 
 
 def study_name(cfg: ExploreConfig, name: str | None) -> str:
@@ -139,6 +264,10 @@ def open_study(cfg: ExploreConfig, storage_url: str, name: str, seed: int, progr
     except optuna.exceptions.DuplicatedStudyError:
         study = optuna.load_study(study_name=name, storage=storage, sampler=sampler)
         stored = study.user_attrs.get("config")
+        t_end = time.monotonic() + CREATE_WAIT_S
+        while stored is None and set(study.user_attrs) <= {"objectives", "source"} and time.monotonic() < t_end:
+            time.sleep(0.2)   # another run is creating it: its config is the last thing it stores
+            stored = study.user_attrs.get("config")
         if stored is None:
             raise ConfigError(f"study {name!r} in {display_url(storage_url)} was not made by sma-finger explore; "
                               "choose another --study") from None
@@ -147,12 +276,12 @@ def open_study(cfg: ExploreConfig, storage_url: str, name: str, seed: int, progr
                               f"config ({_first_difference(stored, cfg.fingerprint())}); resume it with that config, "
                               "or start a new study (--study NAME or another --out)") from None
         return study, False
-    study.set_user_attr("config", cfg.fingerprint())
     study.set_user_attr("objectives", list(cfg.study.objectives))
     study.set_user_attr("source", str(cfg.source))
     baseline = params_of(study_design(cfg.space.controller[0]), cfg.space)
     if baseline is not None:
         study.enqueue_trial(baseline, user_attrs={"baseline": True})
+    study.set_user_attr("config", cfg.fingerprint())   # last: a study with its config is complete
     return study, True
 
 
@@ -174,38 +303,83 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def sole_user_lock(storage_url: str):
-    """For a SQLite storage: an exclusive lock beside the database file, held while this run
-    lasts (the kernel drops it when the process dies, SIGKILL included).  Returns the open
-    lock file, or None when another run holds it or the storage is not a local SQLite file."""
-    import fcntl
+class StudyLock:
+    """Who uses a SQLite study: a lock on ``.NAME.lock`` beside the database file, held by
+    every process that uses the study for as long as it does (the kernel drops it when the
+    process dies, SIGKILL included).
 
+    ``StudyLock(url)`` (a run): the lock exclusively when no other process holds it
+    (:attr:`sole`: this run is the study's only user), else shared, waiting while a run
+    that has it exclusively recovers its lost trials; :meth:`share` when that run has done
+    so.  ``StudyLock(url, shared=True)`` (a worker of a run): shared.  For another storage
+    (a server, an in-memory SQLite) it holds nothing and :attr:`sole` is False."""
+
+    def __init__(self, storage_url: str, shared: bool = False):
+        import fcntl
+
+        self._fh, self.sole = None, False
+        path = sqlite_path(storage_url)
+        if path is None:
+            return
+        try:
+            self._fh = open(path.with_name(f".{path.name}.lock"), "a")
+        except OSError:  # no such directory: Optuna will say so
+            return
+        if not shared:
+            try:
+                fcntl.flock(self._fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                self.sole = True
+                return
+            except OSError:
+                pass
+        fcntl.flock(self._fh, fcntl.LOCK_SH)
+
+    def share(self) -> None:
+        """From exclusive to shared: other runs may now use the study."""
+        import fcntl
+
+        if self._fh is not None and self.sole:
+            fcntl.flock(self._fh, fcntl.LOCK_SH)
+            self.sole = False
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+
+def sqlite_path(storage_url: str) -> Path | None:
+    """The database file of a SQLite URL; None for an in-memory SQLite or another database."""
     from sqlalchemy.engine import make_url
 
     try:
         url = make_url(storage_url)
     except Exception:  # noqa: BLE001
         return None
-    if not url.drivername.startswith("sqlite") or url.database in (None, "", ":memory:"):
+    if not url.drivername.startswith("sqlite") or url.database in (None, "", ":memory:") or \
+            (url.query.get("mode") == "memory"):
         return None
+    return Path(url.database)
+
+
+def in_memory(storage_url: str) -> bool:
+    """A storage that only the process that opens it sees (SQLite in memory)."""
+    from sqlalchemy.engine import make_url
+
     try:
-        fh = open(Path(url.database).with_name(f".{Path(url.database).name}.lock"), "w")
-    except OSError:  # no such directory: Optuna will say so
-        return None
-    try:
-        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        fh.close()
-        return None
-    return fh
+        url = make_url(storage_url)
+    except Exception:  # noqa: BLE001  (not a URL: open_storage says so)
+        return False
+    return url.drivername.startswith("sqlite") and (url.database in (None, "", ":memory:")
+                                                     or url.query.get("mode") == "memory")
 
 
 def recover_lost_trials(study, progress: Callable | None = None, sole_user: bool = False) -> list[int]:
     """Fail (and queue again) the RUNNING trials that no live process is running; returns their numbers.
 
-    ``sole_user`` (this run holds :func:`sole_user_lock` of a SQLite storage, so no other
-    process uses the study): every RUNNING trial is lost, even one killed before its worker
-    could record itself.  Otherwise: the trials whose recorded worker is on this host and no
+    ``sole_user`` (this run holds its :class:`StudyLock` exclusively, so no other process
+    uses the study): every RUNNING trial is lost, even one killed before its worker could
+    record itself.  Otherwise: the trials whose recorded worker is on this host and no
     longer exists, and the heartbeat-stale ones anywhere."""
     optuna = _optuna()
     host = socket.gethostname()
@@ -215,8 +389,7 @@ def recover_lost_trials(study, progress: Callable | None = None, sole_user: bool
         mine_and_dead = w.get("host") == host and isinstance(w.get("pid"), int) and not _pid_alive(w["pid"])
         if sole_user or mine_and_dead:
             study.tell(t.number, state=optuna.trial.TrialState.FAIL, skip_if_finished=True)
-            # what the storage's callback does for a heartbeat-stale trial: the same design, WAITING
-            optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=MAX_RETRY)(study, t)
+            requeue(study, t)   # what the storage's callback does for a heartbeat-stale trial
             lost.append(t.number)
     before = {t.number for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.FAIL,))}
     optuna.storages.fail_stale_trials(study)   # heartbeat-stale: failed and queued again by the storage's callback
@@ -237,25 +410,62 @@ def count(study, *states: str) -> int:
 class Objective:
     """``trial → objective values``: draw a design, measure it, store everything as user attrs."""
 
-    def __init__(self, cfg: ExploreConfig, models_dir: "str | Path", progress: Callable | None = None):
-        self.cfg, self.models_dir, self.progress = cfg, str(models_dir), progress
+    def __init__(self, cfg: ExploreConfig, models_dir: "str | Path", progress: Callable | None = None,
+                 target: int | None = None):
+        self.cfg, self.models_dir, self.progress, self.target = cfg, str(models_dir), progress, target
 
     def __call__(self, trial):
         _signals["in_objective"] = True   # a stop signal now fails this trial (Optuna records FAIL)
         try:
-            if _signals["stop"]:
+            if _stopping():
                 raise KeyboardInterrupt
+            trial.set_user_attr("worker", {"host": socket.gethostname(), "pid": os.getpid()})
+            if self.target is not None and self._surplus(trial):
+                self._drop(trial)
             return self._measure(trial)
         except KeyboardInterrupt:
-            _requeue(trial)   # the design in flight is measured on resume, as after a SIGKILL
+            requeue(trial.study, _frozen(trial))   # the design in flight is measured on resume, as after a SIGKILL
             raise
+        except Exception:
+            if not _stopping():
+                raise
+            # the stop reached a library call that turned it into its own error: still a stop
+            requeue(trial.study, _frozen(trial))
+            raise KeyboardInterrupt from None
         finally:
             _signals["in_objective"] = False
+
+    def _surplus(self, trial) -> bool:
+        """Whether the budget is already made without ``trial``: the completed trials and the
+        running ones that started before it (any process; the trial number breaks a tie)."""
+        optuna = _optuna()
+        state = optuna.trial.TrialState
+        trials = trial.study.get_trials(deepcopy=False, states=(state.COMPLETE, state.RUNNING))
+        me = next(t for t in trials if t.number == trial.number)
+
+        def started(t):
+            return (t.datetime_start or datetime.max, t.number)
+
+        ahead = sum(1 for t in trials if t.state == state.COMPLETE or
+                    (t.number != me.number and started(t) < started(me)))
+        return ahead >= self.target
+
+    def _drop(self, trial):
+        """A surplus trial: its queued design (if it was one) back in the queue, the trial PRUNED
+        with ``surplus`` set; the worker stops after it (:func:`_stop_if_asked`)."""
+        optuna = _optuna()
+        frozen = _frozen(trial)
+        if "fixed_params" in frozen.system_attrs:
+            trial.study.add_trial(optuna.trial.create_trial(
+                state=optuna.trial.TrialState.WAITING, params=frozen.params, distributions=frozen.distributions,
+                user_attrs={k: v for k, v in frozen.user_attrs.items() if k not in RUN_ATTRS},
+                system_attrs=frozen.system_attrs))
+        trial.set_user_attr("surplus", True)
+        raise optuna.TrialPruned(f"the study has its {self.target} trials without this one")
 
     def _measure(self, trial):
         from sma_mujoco.studies.explore.evaluate import CONSTRAINTS, evaluate
 
-        trial.set_user_attr("worker", {"host": socket.gethostname(), "pid": os.getpid()})
         design = suggest(trial, self.cfg.space)
         trial.set_user_attr("design", design.to_json())
         trial.set_user_attr("controller", design.controller)
@@ -290,22 +500,16 @@ class WorkerSpec:
     index: int = 0       # worker number (its messages say which)
 
 
-def _die_with_parent(parent_pid: int) -> None:
-    """SIGTERM this process when its parent dies (Linux), so no worker outlives a killed run."""
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, signal.SIGTERM)   # PR_SET_PDEATHSIG
-    if parent_pid and os.getppid() != parent_pid:   # the parent died before prctl
-        os._exit(1)
-
-
 # A worker's stop request (SIGTERM from its parent): inside the objective it raises KeyboardInterrupt,
 # which Optuna turns into a FAILed trial before re-raising it; anywhere else (Optuna asking or telling,
 # where an exception could leave a trial half-recorded) it only sets the flag, and the worker stops
 # after that trial (the callback below).
 _signals = {"in_objective": False, "stop": False}
+
+
+def _stopping() -> bool:
+    """A stop was asked: this worker's SIGTERM, or sma-finger's Ctrl-C/SIGTERM (one worker, in-process)."""
+    return _signals["stop"] or interrupts.requested()
 
 
 def _interrupt(signum, frame):
@@ -315,27 +519,32 @@ def _interrupt(signum, frame):
 
 
 def _stop_if_asked(study, trial) -> None:
-    if _signals["stop"]:
+    if _signals["stop"] or trial.user_attrs.get("surplus"):
         study.stop()
 
 
 def optimize(spec: WorkerSpec, callbacks=(), progress: Callable | None = None) -> None:
     """One worker's loop: trials on the shared study until its share or the target is reached."""
     optuna = _optuna()
-    from sma_mujoco.studies.parallel import prepare_worker
 
     prepare_worker()
-    study = optuna.load_study(study_name=spec.study_name, storage=open_storage(spec.storage_url),
-                              sampler=make_sampler(spec.cfg, spec.seed))
-    stop = optuna.study.MaxTrialsCallback(spec.target, states=(optuna.trial.TrialState.COMPLETE,))
-    study.optimize(Objective(spec.cfg, spec.models_dir, progress), n_trials=spec.n_trials, catch=(Exception,),
-                   callbacks=[stop, _stop_if_asked, *callbacks])
+    lock = StudyLock(spec.storage_url, shared=True)   # this process uses the study: no run may fail its trials
+    try:
+        study = optuna.load_study(study_name=spec.study_name, storage=open_storage(spec.storage_url),
+                                  sampler=make_sampler(spec.cfg, spec.seed))
+        stop = optuna.study.MaxTrialsCallback(spec.target, states=(optuna.trial.TrialState.COMPLETE,))
+        study.optimize(Objective(spec.cfg, spec.models_dir, progress, spec.target), n_trials=spec.n_trials,
+                       catch=(Exception,), callbacks=[stop, _stop_if_asked, *callbacks])
+    finally:
+        lock.close()
 
 
 def worker_main(spec: WorkerSpec) -> int:
     """Entry point of a worker process (local backend) or a Ray task."""
     if spec.parent_pid:
-        _die_with_parent(spec.parent_pid)
+        # SIGKILL from the kernel (or the watchdog) the moment the run is gone: no cleanup to wait for,
+        # the trial stays RUNNING and the next run queues its design again (recover_lost_trials)
+        die_with_parent(spec.parent_pid)
     signal.signal(signal.SIGTERM, _interrupt)
     if spec.parent_pid:
         signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C reaches the parent, which stops the workers
