@@ -78,6 +78,10 @@ BAD = [
     ("[design]\ngear = 'fast'", "design.gear"),
     ("[design]\ngear = [0.0, 2.0]", "design.gear: a gear ratio must be > 0"),
     ("[design]\ngear_step = -1.0", "design.gear_step"),
+    ("[design]\ngear_step = 100.0", "design.gear_step: 100 is wider than design.gear [0.5, 2.5]"),
+    ("[design]\ngear = { dip = [1.0, 1.1] }\ngear_step = 0.2", "wider than design.gear.dip [1, 1.1]"),
+    ("[design]\npulley_radius_step_mm = 3.0", "design.pulley_radius_step_mm: 3 is wider than"),
+    ("[study]\nseed = 4294967296", "study.seed: must be ≤ 4294967295"),
     ("[design]\npulley_radius_mm = [1.0, 7.0]", "design.pulley_radius_mm"),
     ("[design]\nbundle_length_mm = [60, 70]", "design.bundle_length_mm[1]: must lie in (0, 66] mm"),
     ("[design]\ndiameter_um = [200]", "design.diameter_um[0]"),
@@ -327,14 +331,14 @@ def test_the_sole_user_of_a_sqlite_study_fails_every_running_trial(tmp_path):
     url = st.default_storage(tmp_path)
     study, _ = st.open_study(cfg, url, "anon", 0)
     orphan = study.ask()   # as left by a process killed right after Optuna created the trial
-    lock = st.sole_user_lock(url)
-    assert lock is not None and st.sole_user_lock(url) is None   # a second run does not get it
+    lock = st.StudyLock(url)
+    assert lock.sole
     try:
         assert st.recover_lost_trials(study, sole_user=False) == []
-        assert st.recover_lost_trials(study, sole_user=True) == [orphan.number]
+        assert st.recover_lost_trials(study, sole_user=lock.sole) == [orphan.number]
     finally:
         lock.close()
-    assert st.sole_user_lock("postgresql://u@h/db") is None
+    assert not st.StudyLock("postgresql://u@h/db").sole
 
 
 def test_resume_after_sigkill_loses_and_repeats_no_completed_trial(tmp_path):

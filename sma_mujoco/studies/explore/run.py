@@ -92,6 +92,8 @@ def run(cfg: ExploreConfig, *, out: "str | Path | None" = None, trials: int | No
     seed = cfg.study.seed if seed is None else seed
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
         raise ConfigError(f"--seed must be an integer in 0..{MAX_SEED}, got {seed!r}")
+    if out is not None and str(out).strip() == "":
+        raise ConfigError(f"--out {str(out)!r}: not a directory name")
     out = Path(out) if out is not None else default_out()
     check_output_dir(out, "--out")
     if json_path is not None:

@@ -146,10 +146,12 @@ def storage_failure(exc: BaseException) -> str | None:
     import sqlalchemy.exc
 
     optuna = _optuna()
+    if isinstance(exc, ConfigError):   # already the user's line
+        return None
     seen, e = [], exc
     while e is not None and e not in seen:
         seen.append(e)
-        e = e.__cause__ or e.__context__
+        e = e.__cause__ or (None if e.__suppress_context__ else e.__context__)
     db = [e for e in seen if isinstance(e, sqlalchemy.exc.DBAPIError) and e.orig is not None]
     if db:
         orig = db[-1].orig
