@@ -226,8 +226,8 @@ def _run(study, cfg: ExploreConfig, out: Path, target: int, workers: int, backen
 
 
 class Interrupted(Exception):
-    """Ctrl-C or SIGTERM during the trials: what was completed is in the storage (``signum``:
-    the signal, from :func:`sma_mujoco.interrupts.signal_number`)."""
+    """Ctrl-C or SIGTERM during the trials: what was completed is in the storage (the signal
+    itself is :func:`sma_mujoco.interrupts.signal_number`)."""
 
     def __init__(self, name: str, storage_url: str, out: Path, done: int, target: int):
         self.name, self.storage_url, self.out, self.done, self.target = name, storage_url, out, done, target

@@ -180,7 +180,8 @@ def requeue(study, trial) -> bool:
 
 
 def _frozen(trial):
-    return trial.study._storage.get_trial(trial._trial_id)
+    """The stored state of a running ``optuna.Trial`` (its attributes and parameters as recorded)."""
+    return next(t for t in trial.study.get_trials(deepcopy=False) if t.number == trial.number)
 
 
 def trial_seed(seed: int, number: int) -> int:
