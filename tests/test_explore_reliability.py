@@ -86,7 +86,7 @@ def test_cli_refuses_an_in_memory_storage_and_a_json_directory_before_the_trials
     p = _cli(cfg_path, "--out", tmp_path / "o", "--json", tmp_path / "adir")
     assert p.returncode == 2
     _one_error_line(p, "--json", "is a directory")
-    p = _cli(cfg_path, "--out", "")
+    p = _cli(cfg_path, "--out", "", cwd=tmp_path)   # in tmp_path: a regression would write here
     assert p.returncode == 2
     _one_error_line(p, "--out ''")
     assert not (tmp_path / "o").exists()
