@@ -181,7 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
 #: The modules that contribute sub-commands, each with ``add_cli(subparsers)``, in --help order.
 COMMAND_MODULES = ("sma_mujoco.finger.sizing", "sma_mujoco.control.cli", "sma_mujoco.studies.rollout",
                    "sma_mujoco.studies.limits", "sma_mujoco.studies.tipforce", "sma_mujoco.viz.replay",
-                   "sma_mujoco.studies.bench", "sma_mujoco.studies.sweep.cli", "sma_mujoco.studies.explore.cli")
+                   "sma_mujoco.studies.bench", "sma_mujoco.studies.sweep.cli", "sma_mujoco.studies.explore.cli",
+                   "sma_mujoco.calibrate.cli")
 
 
 def _extensions():

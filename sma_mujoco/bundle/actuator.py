@@ -451,18 +451,25 @@ def _table_name(key: int) -> str:
 
 
 _plant_tables: dict[WireMaterial, tuple[preisach.EverettTable, int]] = {}
+#: Tables kept per process (≈ 1.8 MB each): the few materials a study uses stay cached, while a
+#: calibration, which builds a new material for every model evaluation, does not grow memory.
+PLANT_TABLE_CACHE = 32
 
 
 def plant_table(material: WireMaterial) -> preisach.EverettTable:
-    """The plant's Everett table of a material (built once per process)."""
+    """The plant's Everett table of a material (built once per process while it is cached)."""
     return _plant_table_and_key(material)[0]
 
 
 def _plant_table_and_key(material: WireMaterial) -> tuple[preisach.EverettTable, int]:
-    if material not in _plant_tables:
+    entry = _plant_tables.pop(material, None)
+    if entry is None:
         table = preisach.plant_everett(material)
-        _plant_tables[material] = (table, _table_key(table))
-    return _plant_tables[material]
+        entry = (table, _table_key(table))
+        while len(_plant_tables) >= PLANT_TABLE_CACHE:
+            del _plant_tables[next(iter(_plant_tables))]  # the least recently used
+    _plant_tables[material] = entry
+    return entry
 
 
 def add_bundle(spec: mujoco.MjSpec, name: str, *, tendon: str | None = None, joint: str | None = None,
