@@ -123,7 +123,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     free, fixed = fit.free_parameters(fit_traces, requested, fix)
 
     interrupts.set_hint("nothing was written")
-    problem = fit.Problem(base=base, free=free, traces=tuple(fit_traces), rigs=tuple(rigs), noise=noise)
+    problem = fit.Problem(base=base, free=free, traces=tuple(fit_traces), rigs=tuple(rigs), noise=noise,
+                          timestep_s=args.timestep_ms * 1e-3)
     for k, why in fixed.items():
         if why != "not fitted":
             _progress(f"{k} fixed at the preset: {why}")
@@ -191,6 +192,9 @@ def add_cli(sub) -> None:
     p.add_argument("--force", action="store_true", help="replace an existing --out")
     p.add_argument("--json", metavar="REPORT.json", help="write the report as JSON (atomically)")
     p.add_argument("--plot", metavar="FIT.png", help="measured vs fitted strain (temperature) and strain-current loops")
+    p.add_argument("--timestep-ms", type=int, choices=(1, 2), default=1,
+                   help="physics step of the replays: the rig's own 1 (default) or 2, ≈ 1.7x faster but with a "
+                        "strain error ≈ 3x the sensor noise that biases the constants (docs/model.md §16.2)")
     p.add_argument("--workers", type=int_range(1, 256), default=min(2, default_workers()), metavar="W",
                    help="processes for the Jacobian (default: 2 or the CPUs, whichever is fewer)")
     p.add_argument("--max-iterations", type=int_range(1, 1000), default=30, metavar="N",

@@ -36,9 +36,10 @@ from sma_mujoco.calibrate.traces import Trace
 from sma_mujoco.testbed.rig import SAMPLE_HZ, RigConfig, Testbed
 from sma_mujoco.wire.materials import PRESETS, WireMaterial, get_material
 
-#: Physics step of the fit's replays [s]: the rig's longest validated step (docs/model.md §16.2:
-#: its strain differs from the 1 ms rig's by well under the 0.005 % sensor noise on replays).
-FIT_TIMESTEP_S = 0.002
+#: Physics step of the fit's replays [s]: the rig's own 1 ms.  The rig's longest validated step,
+#: 2 ms, replays ≈ 1.7× faster but its strain differs from the 1 ms rig's by ≈ 0.017 % rms on step
+#: protocols, 3× the 0.005 % sensor noise, which biases the fitted constants (docs/model.md §16.2).
+FIT_TIMESTEP_S = 0.001
 
 
 @dataclass(frozen=True)
@@ -263,6 +264,7 @@ class Calibration:
     evaluations: int
     wall_s: float
     predictions: list = field(default_factory=list, repr=False)
+    jacobian: np.ndarray | None = field(default=None, repr=False)  # of the residual in θ, at the solution
     preset_predictions: list = field(default_factory=list, repr=False)
     status: str = ""
 
@@ -353,7 +355,7 @@ def calibrate(problem: Problem, *, name: str, fixed: dict[str, str] | None = Non
 
     n, p = f.size, theta.size
     chi2 = float(f @ f) / max(n - p, 1)
-    cov_theta = np.linalg.pinv(jmat.T @ jmat) * chi2
+    cov_theta = covariance(jmat, scale) * chi2
     se = np.sqrt(np.clip(np.diag(cov_theta), 0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov_theta / np.outer(se, se)
@@ -383,7 +385,23 @@ def calibrate(problem: Problem, *, name: str, fixed: dict[str, str] | None = Non
                        parameters=params, standard_errors=key_se, fixed=fixed, flagged=flagged,
                        fit=rmse(problem.traces, predictions), preset_fit=rmse(problem.traces, preset_predictions),
                        chi=math.sqrt(chi2), evaluations=counter["n"], wall_s=wall, predictions=predictions,
-                       preset_predictions=preset_predictions, status=res.message)
+                       preset_predictions=preset_predictions, jacobian=jmat, status=res.message)
+
+
+def covariance(jmat: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """(JᵀJ)⁻¹ from the SVD of the column-scaled Jacobian J·diag(scale): the columns differ by
+    up to 10¹⁴ (a resistivity against a temperature), which JᵀJ would square past double
+    precision.  A direction the data do not determine at all (singular value 0) gets an
+    infinite variance, not a truncated one."""
+    _u, sv, vt = np.linalg.svd(jmat * scale, full_matrices=False)
+    keep = sv > sv[0] * 1e-12
+    cov = (vt[keep].T / sv[keep] ** 2) @ vt[keep]
+    null = vt[~keep]
+    if null.size:  # the parameters a null direction moves
+        undetermined = np.abs(null).max(axis=0) > 1e-6
+        cov[undetermined, :] = np.inf
+        cov[:, undetermined] = np.inf
+    return cov * np.outer(scale, scale)
 
 
 def validate(calibration: Calibration, traces: Sequence[Trace], rigs: Sequence[RigConfig]) -> dict:

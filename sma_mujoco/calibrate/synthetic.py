@@ -51,3 +51,26 @@ def synthetic_trace(material: WireMaterial, rig: RigConfig, current_a: np.ndarra
 
     return Trace(path=path, t=t, current_a=current_a, strain=noisy("strain"),
                  **{ch: noisy(ch) for ch in channels})
+
+
+def example_batch(base: WireMaterial) -> WireMaterial:
+    """A wire batch unlike the preset, as the calibration tests perturb it: transformation
+    temperatures shifted by 3–5 K, convection +15 %, transformation strain −8 %, heat capacity
+    +10 %, resistivities +8 / +6 %, heating tail +3 points."""
+    return base.replace(name=f"{base.name}-example-batch", as_c=base.as_c + 5, af_c=base.af_c + 4,
+                        ms_c=base.ms_c - 4, mf_c=base.mf_c - 3, h_offset_w_m2k=base.h_offset_w_m2k * 1.15,
+                        transformation_strain=base.transformation_strain * 0.92,
+                        cp_martensite_j_kgk=base.cp_martensite_j_kgk * 1.1,
+                        cp_austenite_j_kgk=base.cp_austenite_j_kgk * 1.1,
+                        resistivity_martensite_ohm_m=base.resistivity_martensite_ohm_m * 1.08,
+                        resistivity_austenite_ohm_m=base.resistivity_austenite_ohm_m * 1.06,
+                        tail_fraction=base.tail_fraction + 0.03)
+
+
+def example_protocols(max_current_a: float) -> dict[str, np.ndarray]:
+    """≈ 2 min to fit (heating steps from cold; a staircase up and down, whose minor loops show the
+    hysteresis) and a held-out sinusoid (40 s), in fractions of I_max (0.4 A for 150 µm)."""
+    i = max_current_a
+    return {"steps": step_protocol([0.5 * i, 0.65 * i, 0.8 * i, i]),
+            "stairs": staircase_protocol([0.375 * i, 0.5 * i, 0.625 * i, 0.75 * i, 0.875 * i, i]),
+            "sine": sine_protocol(0.675 * i, 0.25 * i, 10.0, 40.0)}

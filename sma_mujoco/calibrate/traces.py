@@ -83,6 +83,8 @@ def read_trace(path: "str | Path", max_current_a: float) -> Trace:
         except (csv.Error, UnicodeDecodeError) as exc:
             raise TraceError(f"{path}: row 1: not a CSV header ({exc})") from None
         names = [h.strip() for h in header]
+        if names:
+            names[0] = names[0].lstrip("\ufeff")  # a spreadsheet's byte-order mark
         missing = [c for c in REQUIRED if c not in names]
         if missing:
             raise TraceError(f"{path}: row 1: missing required column(s) {', '.join(missing)} "

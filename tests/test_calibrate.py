@@ -1,0 +1,183 @@
+"""sma-finger calibrate (docs/model.md §16): traces in, a material TOML out."""
+import json
+
+import numpy as np
+import pytest
+
+from sma_mujoco import cli
+from sma_mujoco.calibrate import fit, synthetic, traces
+from sma_mujoco.control.cli import material_arg
+from sma_mujoco.testbed import RigConfig
+from sma_mujoco.wire.materials import FLEXINOL_150UM, load_material
+
+BASE = FLEXINOL_150UM
+RIG = RigConfig()
+# a different batch: transformation 5 K later, 15 % more convection, 8 % less transformation strain
+TRUTH = BASE.replace(name="truth", as_c=BASE.as_c + 5, af_c=BASE.af_c + 5, h_offset_w_m2k=BASE.h_offset_w_m2k * 1.15,
+                     transformation_strain=BASE.transformation_strain * 0.92)
+SMALL_FIT = ("as_c", "h_offset_w_m2k", "transformation_strain")
+
+
+@pytest.fixture(scope="module")
+def small_traces():
+    """16 s of heating steps to fit, 16 s of a sinusoid held out (100 Hz, the study's sensor noise)."""
+    steps = synthetic.synthetic_trace(TRUTH, RIG, synthetic.step_protocol([0.28, 0.4], on_s=4, off_s=3.5), seed=1,
+                                      path="steps.csv")
+    sine = synthetic.synthetic_trace(TRUTH, RIG, synthetic.sine_protocol(0.28, 0.1, 8.0, 15.0), seed=2,
+                                     path="sine.csv")
+    return steps, sine
+
+
+@pytest.fixture(scope="module")
+def small_fit(small_traces):
+    steps, _ = small_traces
+    free, fixed = fit.free_parameters([steps], SMALL_FIT)
+    problem = fit.Problem(base=BASE, free=free, traces=(steps,), rigs=(RIG,))
+    return fit.calibrate(problem, name="lab-batch", fixed=fixed, workers=1, max_iterations=15)
+
+
+def test_fit_recovers_perturbed_constants_within_their_standard_errors(small_fit):
+    cal = small_fit
+    for name, value, se in zip(cal.problem.free, cal.theta, cal.theta_se):
+        truth = fit.PARAMETERS[name].value(TRUTH)
+        assert se > 0 and abs(value - truth) <= 3 * se, (name, value, truth, se)
+    # and it moved: the preset is many standard errors from the truth
+    assert abs(BASE.as_c - TRUTH.as_c) > 10 * cal.theta_se[0]
+    assert 0.7 < cal.chi < 1.5  # residuals at the sensor noise
+
+
+def test_fit_strain_error_falls_to_the_sensor_noise(small_fit):
+    assert small_fit.preset_fit["strain_rmse_pct"] > 0.1
+    assert small_fit.fit["strain_rmse_pct"] < 1.5 * 0.005
+    assert small_fit.fit["temperature_rmse_c"] < 1.5 * 0.5
+
+
+def test_held_out_prediction_meets_the_targets(small_fit, small_traces):
+    """Target (docs/model.md §16.4): held-out strain RMSE ≤ 0.05 %, temperature RMSE ≤ 1 °C."""
+    _, sine = small_traces
+    v = fit.validate(small_fit, [sine], [RIG])
+    assert v["calibrated"]["strain_rmse_pct"] <= 0.05
+    assert v["calibrated"]["temperature_rmse_c"] <= 1.0
+    assert v["preset"]["strain_rmse_pct"] > 2 * v["calibrated"]["strain_rmse_pct"]
+
+
+def test_material_toml_is_what_load_material_and_identify_read(small_fit, tmp_path):
+    path = tmp_path / "lab.toml"
+    path.write_text(fit.material_toml(small_fit, ["steps.csv"]))
+    mat = load_material(path)
+    assert mat == small_fit.material and mat.name == "lab-batch" and mat.diameter_m == BASE.diameter_m
+    assert material_arg(str(path)) == mat  # identify --material FILE
+
+
+def test_constants_the_data_cannot_determine_are_fixed():
+    t = np.arange(600) / 100.0
+    bare = traces.Trace("a.csv", t, np.zeros_like(t), np.zeros_like(t))
+    free, fixed = fit.free_parameters([bare])
+    assert "cp_j_kgk" not in free and "heat capacity" in fixed["cp_j_kgk"]
+    assert "resistivity_martensite_ohm_m" not in free and "voltage" in fixed["resistivity_martensite_ohm_m"]
+    full = traces.Trace("b.csv", t, np.zeros_like(t), np.zeros_like(t), temp_c=t, voltage_v=t)
+    free, _ = fit.free_parameters([full], fix=["tail_width_k"])
+    assert "cp_j_kgk" in free and "resistivity_austenite_ohm_m" in free and "tail_width_k" not in free
+    with pytest.raises(ValueError, match="unknown calibration parameter"):
+        fit.free_parameters([full], ["as_c", "nope"])
+
+
+def test_cli_writes_material_report_and_plot(small_traces, tmp_path, capsys):
+    steps, sine = small_traces
+    a, b = traces.write_trace(tmp_path / "steps.csv", steps), traces.write_trace(tmp_path / "sine.csv", sine)
+    out, rep, png = tmp_path / "m.toml", tmp_path / "r.json", tmp_path / "f.png"
+    rc = cli.main(["calibrate", str(a), "--validate", str(b), "--params", "as_c", "--max-iterations", "4",
+                   "--workers", "1", "--out", str(out), "--json", str(rep), "--plot", str(png)])
+    assert rc == 0
+    data = json.loads(rep.read_text())
+    assert {"parameters", "standard_errors", "fit", "validation"} <= set(data)
+    assert set(data["fit"]) == {"strain_rmse_pct", "temperature_rmse_c"}
+    assert set(data["parameters"]) == {"as_c", "af_c"} and data["fixed"]["h_offset_w_m2k"] == "not fitted"
+    assert data["validation"]["strain_rmse_pct"] < data["preset_validation"]["strain_rmse_pct"]
+    mat = load_material(out)
+    assert mat.name == "calibrated-steps" and mat.as_c == data["parameters"]["as_c"]
+    assert png.stat().st_size > 1000
+    assert "validation: strain RMSE" in capsys.readouterr().out
+
+
+# ----------------------------------------------------------------------------- bad input
+HEADER = "time_s,current_a,strain_pct,temperature_c\n"
+
+
+def _good_rows(n=600):
+    return "".join(f"{k / 100:.2f},0.2,0.5,30\n" for k in range(n))
+
+
+def _bad(rows: list[str], line: int, cell: str) -> str:
+    """The good file with the data row at file line ``line`` replaced by ``cell``."""
+    rows = list(rows)
+    rows[line - 2] = cell
+    return HEADER + "".join(rows)
+
+
+ROWS = _good_rows().splitlines(keepends=True)
+BAD_INPUTS = {
+    "missing column": ("time_s,current_a,temperature_c\n0,0.1,30\n", "row 1", "strain_pct"),
+    "non-numeric cell": (_bad(ROWS, 7, "0.05,abc,0.5,30\n"), "row 7", "column current_a"),
+    "NaN cell": (_bad(ROWS, 9, "0.07,0.2,nan,30\n"), "row 9", "column strain_pct"),
+    "empty cell": (_bad(ROWS, 10, "0.08,0.2,0.5,\n"), "row 10", "column temperature_c"),
+    "time not increasing": (_bad(ROWS, 12, "0.09,0.2,0.5,30\n"), "row 12", "column time_s"),
+    "negative current": (_bad(ROWS, 20, "0.18,-0.01,0.5,30\n"), "row 20", "column current_a"),
+    "over-limit current": (_bad(ROWS, 30, "0.28,0.45,0.5,30\n"), "row 30", "column current_a"),
+    "strain above 10 %": (_bad(ROWS, 40, "0.38,0.2,10.5,30\n"), "row 40", "column strain_pct"),
+    "strain below -1 %": (_bad(ROWS, 41, "0.39,0.2,-1.5,30\n"), "row 41", "column strain_pct"),
+    "too short": (HEADER + _good_rows(100), "row 101", "too short"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_INPUTS))
+def test_bad_trace_is_one_line_naming_file_row_and_column_exit_2_nothing_written(case, tmp_path, capsys):
+    text, row, what = BAD_INPUTS[case]
+    path = tmp_path / "lab.csv"
+    path.write_text(text)
+    out, rep = tmp_path / "out" / "m.toml", tmp_path / "r.json"
+    rc = cli.main(["calibrate", str(path), "--out", str(out), "--json", str(rep), "--workers", "1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2
+    assert len(err) == 1 and str(path) in err[0] and row in err[0] and what in err[0], err
+    assert not out.exists() and not rep.exists() and not out.parent.exists()
+
+
+def test_bad_flag_values_are_refused_before_anything_runs(tmp_path, capsys):
+    path = tmp_path / "lab.csv"
+    path.write_text(HEADER + _good_rows())
+    assert cli.main(["calibrate", str(path), "--name", "150um", "--out", str(tmp_path / "m.toml")]) == 2
+    assert "preset" in capsys.readouterr().err
+    assert cli.main(["calibrate", str(path), "--wires", "8,9", "--out", str(tmp_path / "m.toml")]) == 2
+    assert "--wires" in capsys.readouterr().err
+    assert cli.main(["calibrate", str(path), "--fix", "bogus", "--out", str(tmp_path / "m.toml")]) == 2
+    assert "unknown calibration parameter" in capsys.readouterr().err
+    assert not (tmp_path / "m.toml").exists()
+
+
+def test_trace_reader_converts_units_and_keeps_optional_channels(tmp_path):
+    path = tmp_path / "t.csv"
+    path.write_text("time_s,current_a,strain_pct,voltage_v,notes\n" +
+                    "".join(f"{1 + k / 100:.2f},0.1,1.5,0.8,x\n" for k in range(600)))
+    tr = traces.read_trace(path, 0.4)
+    assert tr.t[0] == 0.0 and tr.samples == 600 and np.allclose(tr.strain, 0.015)
+    assert tr.channels == ("strain", "voltage_v") and tr.temp_c is None
+
+
+@pytest.mark.slow
+def test_full_size_fit_recovers_the_example_batch_and_predicts_held_out_traces():
+    """≈ 2 min of 100 Hz traces with temperature and voltage, all 13 parameters free (docs/model.md §16.4)."""
+    truth = synthetic.example_batch(BASE)
+    protocols = synthetic.example_protocols(BASE.max_current_a)
+    made = {k: synthetic.synthetic_trace(truth, RIG, c, seed=n + 1, path=k) for n, (k, c) in enumerate(protocols.items())}
+    free, fixed = fit.free_parameters([made["steps"], made["stairs"]])
+    assert len(free) == 13
+    problem = fit.Problem(base=BASE, free=free, traces=(made["steps"], made["stairs"]), rigs=(RIG, RIG))
+    cal = fit.calibrate(problem, name="example", fixed=fixed, workers=2)
+    v = fit.validate(cal, [made["sine"]], [RIG])
+    assert v["calibrated"]["strain_rmse_pct"] <= 0.05 and v["calibrated"]["temperature_rmse_c"] <= 1.0
+    assert cal.chi < 1.1
+    # the constants the example determines well, within 3 standard errors of the truth
+    for key in ("as_c", "af_c", "h_offset_w_m2k", "transformation_strain", "resistivity_martensite_ohm_m",
+                "resistivity_austenite_ohm_m", "cp_martensite_j_kgk"):
+        assert abs(cal.parameters[key] - getattr(truth, key)) <= 3 * cal.standard_errors[key], key
