@@ -36,6 +36,12 @@ from sma_mujoco.calibrate.traces import Trace
 from sma_mujoco.testbed.rig import SAMPLE_HZ, RigConfig, Testbed
 from sma_mujoco.wire.materials import PRESETS, WireMaterial, get_material
 
+#: Finite-difference step of each parameter as a fraction of its spread.  It is also the fit's
+#: resolution: below ≈ 0.01 K in As the simulated response is not smooth (the cost steps by up to
+#: 2 % between 0.005 K offsets: the discrete events of a replay), so no constant is resolved more
+#: finely than this step, whatever its standard error says (docs/model.md §16.3).
+FD_STEP = 0.02
+
 #: Physics step of the fit's replays [s]: the rig's own 1 ms.  The rig's longest validated step,
 #: 2 ms, replays ≈ 1.7× faster but its strain differs from the 1 ms rig's by ≈ 0.017 % rms on step
 #: protocols, 3× the 0.005 % sensor noise, which biases the fitted constants (docs/model.md §16.2).
@@ -268,6 +274,13 @@ class Calibration:
     preset_predictions: list = field(default_factory=list, repr=False)
     status: str = ""
 
+    @property
+    def resolution(self) -> dict[str, float]:
+        """The finest change of each fitted key the fit resolves (:data:`FD_STEP` of the spreads)."""
+        keys, m = self.problem.key_map()
+        step = FD_STEP * np.array([p.scale for p in self.problem.params])
+        return {k: float(v) for k, v in zip(keys, np.abs(m) @ step)}
+
     def strongest_correlations(self, n: int = 5) -> list[dict]:
         names = self.problem.free
         pairs = [(abs(self.correlation[i, j]), i, j) for i in range(len(names)) for j in range(i + 1, len(names))
@@ -279,6 +292,7 @@ class Calibration:
         out = {"material": self.material.name, "base": self.problem.base.name,
                "parameters": self.parameters, "standard_errors": self.standard_errors,
                "preset": {k: float(getattr(self.problem.base, k)) for k in self.parameters},
+               "resolution": self.resolution,
                "fitted": {n: {"value": float(v), "standard_error": float(s)}
                           for n, v, s in zip(self.problem.free, self.theta, self.theta_se)},
                "correlations": self.strongest_correlations(), "fixed": self.fixed, "flagged": self.flagged,
@@ -305,7 +319,7 @@ def calibrate(problem: Problem, *, name: str, fixed: dict[str, str] | None = Non
     x0 = problem.x0()
     lo, hi = problem.bounds()
     scale = np.array([p.scale for p in problem.params])
-    steps = 0.02 * scale
+    steps = FD_STEP * scale
     counter = {"n": 0, "iter": 0}
     cache: dict[bytes, np.ndarray] = {}
     t0 = time.perf_counter()
