@@ -168,3 +168,15 @@ def test_set_environment_writes_ambient_and_air_speed_and_keeps_what_is_not_give
         actuator.set_environment(tb.model, ids, air_speed_m_s=-1.0)
     with pytest.raises(ValueError, match="ambient"):
         actuator.set_environment(tb.model, ids, ambient_c=float("nan"))
+
+
+def test_plant_table_cache_stays_bounded_while_a_fit_builds_many_materials():
+    from sma_mujoco.wire.materials import FLEXINOL_150UM
+
+    first = FLEXINOL_150UM.replace(as_c=60.0)
+    table = actuator.plant_table(first)
+    for k in range(actuator.PLANT_TABLE_CACHE + 3):
+        actuator.plant_table(FLEXINOL_150UM.replace(as_c=60.1 + 0.1 * k))
+    assert len(actuator._plant_tables) <= actuator.PLANT_TABLE_CACHE
+    assert first not in actuator._plant_tables  # the least recently used went first
+    assert np.array_equal(actuator.plant_table(first).values, table.values)  # rebuilt, the same

@@ -322,6 +322,7 @@ def calibrate(problem: Problem, *, name: str, fixed: dict[str, str] | None = Non
     steps = FD_STEP * scale
     counter = {"n": 0, "iter": 0}
     cache: dict[bytes, np.ndarray] = {}
+    jac_cache: dict[bytes, np.ndarray] = {}
     t0 = time.perf_counter()
 
     with Pool(workers) as pool:
@@ -334,6 +335,9 @@ def calibrate(problem: Problem, *, name: str, fixed: dict[str, str] | None = Non
             return cache[key]
 
         def jac(x, f0=None):
+            key = np.asarray(x, dtype=float).tobytes()
+            if key in jac_cache:  # the solution's, computed by the last accepted step
+                return jac_cache[key]
             f0 = fun(x) if f0 is None else f0
             points = []
             h = np.empty_like(x)
@@ -356,7 +360,9 @@ def calibrate(problem: Problem, *, name: str, fixed: dict[str, str] | None = Non
             cost = 0.5 * float(f0 @ f0)
             say(f"iteration {counter['iter']}: cost {cost:.6g} (chi {math.sqrt(2 * cost / f0.size):.3g}), "
                 f"{counter['n']} model evaluations, {time.perf_counter() - t0:.0f} s")
-            return np.column_stack([(c - f0) / hj for c, hj in zip(cols, h)])
+            jac_cache.clear()
+            jac_cache[key] = np.column_stack([(c - f0) / hj for c, hj in zip(cols, h)])
+            return jac_cache[key]
 
         say(f"fitting {len(problem.free)} parameters ({', '.join(problem.free)}) on "
             f"{sum(t.samples for t in problem.traces)} samples of {len(problem.traces)} trace(s)")
