@@ -169,7 +169,7 @@ def add_cli(sub) -> None:
     p.add_argument("traces", nargs="+", metavar="TRACES.csv", help="measured traces on the same wire (fitted together)")
     p.add_argument("--validate", nargs="+", metavar="HELDOUT.csv", help="held-out traces the fit never sees")
     p.add_argument("--wires", default="8", metavar="N[,N...]",
-                   help="wires in the bundle: one count, or one per trace (default 8)")
+                   help="wires in the bundle: one count, or one per trace (default 8; held-out traces use the first)")
     p.add_argument("--diameter-um", type=int, choices=DIAMETERS_UM, default=150,
                    help="wire diameter; its preset is where the fit starts (default 150)")
     p.add_argument("--length-mm", type=_positive_float, default=66.0, help="bundle length (default 66)")
