@@ -190,3 +190,13 @@ def test_full_size_fit_recovers_the_example_batch_and_predicts_held_out_traces()
                   "tail_fraction": 0.01}
     for key, tol in tolerances.items():
         assert abs(cal.parameters[key] - getattr(truth, key)) <= tol, (key, cal.parameters[key], getattr(truth, key))
+
+
+def test_covariance_survives_columns_of_very_different_size_and_marks_undetermined_ones():
+    rng = np.random.default_rng(0)
+    j = rng.normal(size=(200, 3)) * np.array([1.0, 1e8, 1e-6])  # a temperature, a resistivity, ...
+    scale = np.array([1.0, 1e-8, 1e6])
+    assert np.allclose(fit.covariance(j, scale), np.linalg.inv((j * scale).T @ (j * scale)) * np.outer(scale, scale))
+    j[:, 2] = 0.0  # a parameter the data do not see
+    cov = fit.covariance(j, scale)
+    assert np.isinf(cov[2, 2]) and np.isfinite(cov[0, 0]) and np.isfinite(cov[1, 1])
