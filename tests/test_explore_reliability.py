@@ -306,7 +306,7 @@ def test_sigterm_during_the_trials_exits_143_naming_sigterm(tmp_path, monkeypatc
     monkeypatch.setattr(interrupts, "_signum", signal.SIGTERM)
     args = explore_cli.argparse.Namespace(config=str(cfg_path), out=str(tmp_path / "o"), storage=None, study=None,
                                           trials=None, workers=1, backend="local", address=None, seed=None,
-                                          json=None, no_progress=True)
+                                          json=None, no_progress=True, material=None)
     try:
         with pytest.raises(interrupts.Interrupted) as exc:
             explore_cli.cmd_explore(args)
