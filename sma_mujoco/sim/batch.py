@@ -24,7 +24,7 @@ sample reads the same fields (tests compare the traces bit for bit).  A controll
 over all bundles computes each bundle independently, so its commands are those of one
 controller per plant (sensor noise aside: its random streams are drawn per bundle).
 
-Events, snapshots and per-sample hooks (a recording) stay with the one-plant loop.  When it
+Events and snapshots stay with the one-plant loop; a per-sample hook may fetch a plant's data.  When it
 returns, each plant's ``data`` is its batch MjData (state and derived fields) after its last step.
 """
 from __future__ import annotations
@@ -137,7 +137,9 @@ def _per_plant(values, plants: int, steps: int, bundles: int, dtype, name: str) 
 
 def run_batch(plants: Sequence[Plant], policy, steps: "int | Sequence[int]", *, substeps: int,
               strain_ref=None, heat_expected=None, stop: "Sequence[Callable | None] | None" = None,
-              threads: int | None = None, on_finish: "Callable[[int, Trace], None] | None" = None) -> list[Trace]:
+              threads: int | None = None, on_finish: "Callable[[int, Trace], None] | None" = None,
+              hook: "Callable[[int, int, Trace, Callable[[int], mujoco.MjData]], None] | None" = None
+              ) -> list[Trace]:
     """Run plant i for ``steps[i]`` control steps of ``substeps`` physics steps (module docstring).
 
     ``plants``: one MjData layout (``mj_stateSize`` and every size), each plant its own model
@@ -146,8 +148,10 @@ def run_batch(plants: Sequence[Plant], policy, steps: "int | Sequence[int]", *, 
     False).  ``stop``: one early stop per plant (``stop[i](row, trace) -> bool``, or None).
     ``threads``: the batch's threads (default: the CPUs here).  ``on_finish(i, trace)``: called
     as soon as plant i's run ends (its ``data`` then holds its final state), so that a caller
-    keeps what finished when the rest is interrupted.  Returns one trace per plant, trimmed to
-    the rows it sampled.
+    keeps what finished when the rest is interrupted.  ``hook(i, row, trace, data_of)``: after
+    every sample of a running plant i (its trace so far); ``data_of(i)`` materialises plant i's MjData (into its
+    ``data``) for a hook that must copy a state (a per-sample cost: use it sparingly).
+    Returns one trace per plant, trimmed to the rows it sampled.
     """
     n = len(plants)
     if n == 0:
@@ -172,9 +176,10 @@ def run_batch(plants: Sequence[Plant], policy, steps: "int | Sequence[int]", *, 
     if not all(np.array_equal(p.readout.ids, p0.readout.ids) and np.array_equal(p.readout.adr, p0.readout.adr)
                for p in plants):
         raise ValueError("every plant's bundles must be the same actuators")
-    t_start = float(p0.data.time)
-    if any(float(p.data.time) != t_start for p in plants):
-        raise ValueError("every plant must start at the same time (one control clock)")
+    # one control clock: t since the start of the run; every running plant has taken the same steps,
+    # so the first running plant's clock is everyone's (plants that start at other times agree on it
+    # up to rounding, which only a policy that reads t within 1e-12 s could see)
+    t_starts = np.array([float(p.data.time) for p in plants])
     total = max(counts)
     refs = _per_plant(strain_ref, n, total, nb, float, "strain_ref")
     heats = _per_plant(heat_expected, n, total, nb, bool, "heat_expected")
@@ -212,6 +217,10 @@ def run_batch(plants: Sequence[Plant], policy, steps: "int | Sequence[int]", *, 
     active = np.flatnonzero(running)
     out: list = [None] * n
 
+    def data_of(s: int) -> mujoco.MjData:
+        b.get_data(s, plants[s].data)
+        return plants[s].data
+
     def finish(s: int, wall_s: float) -> None:
         p = plants[s]
         if rows_done[s] > 0:  # a plant that never stepped keeps its data
@@ -231,7 +240,7 @@ def run_batch(plants: Sequence[Plant], policy, steps: "int | Sequence[int]", *, 
                 break
             ref_k[:] = ref_flat[:, k].reshape(-1)
             heat_k[:] = heats[:, k].reshape(-1)
-            currents = policy(float(tsim[active[0]]) - t_start, ref_k, strain_now, heat_k)
+            currents = policy(float(tsim[active[0]]) - t_starts[active[0]], ref_k, strain_now, heat_k)
             bad = _write_ctrl(currents, running, ids, nb, ctrl)
             if bad >= 0:
                 s, j = divmod(bad, nb)
@@ -241,6 +250,9 @@ def run_batch(plants: Sequence[Plant], policy, steps: "int | Sequence[int]", *, 
             rows_done[active] = k + 1
             _sample_batch(rows_done, running, tsim, buf, idx, prm, nb, layout.joints, layout.contacts, ctrl, act,
                           alen, afrc, qpos, sdata, strain_now)
+            if hook is not None:
+                for s in active:
+                    hook(int(s), k + 1, traces[s], data_of)
             ended = []
             for s in active:
                 if k + 1 >= counts_a[s]:

@@ -55,13 +55,15 @@ def _targets() -> dict[str, np.ndarray]:
 
 
 def bundle_limits(params: finger.FingerParams = finger.FingerParams(), identifications=None,
-                  progress: Callable[[str], None] | None = None) -> list[dict]:
+                  progress: Callable[[str], None] | None = None, threads: int | None = None) -> list[dict]:
     """Bang-bang formation and natural release per bundle and posture (module docstring).
 
     Every phase is one run of the simulation loop at the 10 ms control period: the settle
     (0 A, or the a-PID's preheat), the formation (one bundle at I_max until the joint has
     passed every posture's angle, or ``MAX_FORM_S``) and, from the state at which the joint
-    reaches each angle, the release (0 A until within 2° of open, or ``MAX_RELEASE_S``)."""
+    reaches each angle, the release (0 A until within 2° of open, or ``MAX_RELEASE_S``).  The six
+    formations, then the releases, run at once on the batch engine (``threads``; identical to one
+    at a time, ``docs/model.md`` §10.8)."""
     from sma_mujoco.control.artifacts import load_bundle_identifications
     from sma_mujoco.control.controller import Controller
     from sma_mujoco.tasks import finger_grip
@@ -87,50 +89,61 @@ def bundle_limits(params: finger.FingerParams = finger.FingerParams(), identific
         sim.run(plant, preheat if warm else off, n_settle, substeps=n_sub,
                 heat_expected=np.ones((n_settle, 3), dtype=bool), validate=check)
         settled[warm] = sim.copy_state(m, d)
+    from sma_mujoco.sim.batch import run_batch
+
+    goals = [{p: float(a[j]) for p, a in targets.items()} for j in range(3)]
+    # formation: the 3 bundles × (cold, preheated) at once on the batch engine, each plant its own data
+    runs = [(j, warm) for j in range(3) for warm in (False, True)]
+    datas = [sim.copy_state(m, settled[warm]) for _, warm in runs]
+    plants = [dataclasses.replace(plant, data=dd) for dd in datas]
+    bang = np.zeros(3 * len(runs))
+    for k, (j, _) in enumerate(runs):
+        bang[3 * k + j] = b.i_max[j]
+    t0 = [dd.time for dd in datas]
+    left = [dict(goals[j]) for j, _ in runs]
+    reached = [{} for _ in runs]
+    states = [{} for _ in range(3)]
+
+    def passed(k: int, row: int, tr, data_of) -> None:
+        """Each posture's angle: the time the joint is within 2° of it, the state as it reaches it."""
+        j, warm = runs[k]
+        q = math.degrees(tr.q_rad[row, j])
+        for p, g in list(left[k].items()):
+            if p not in reached[k] and q >= g - TOL_DEG:
+                reached[k][p] = tr.t[row] - t0[k]
+            if q >= g:
+                if warm:
+                    states[j][p] = sim.copy_state(m, data_of(k))
+                if p in reached[k]:
+                    del left[k][p]
+
+    stops = [(lambda k: (lambda row, tr: not left[k] or tr.t[row] - tr.t[0] >= MAX_FORM_S))(k) for k in range(len(runs))]
+    run_batch(plants, sim.Constant(bang), int(MAX_FORM_S / dt) + 2, substeps=n_sub, stop=stops, hook=passed,
+              threads=threads)
+    form = {(j, warm): {p: reached[k].get(p, math.inf) for p in goals[j]} for k, (j, warm) in enumerate(runs)}
+    # release: from every (bundle, posture) state the joint reached under I_max, all currents off, at once
+    rel = [(j, p) for j in range(3) for p in states[j]]
+    rplants = [dataclasses.replace(plant, data=states[j][p]) for j, p in rel]
+    rstops = [(lambda j: (lambda row, tr: _open(tr, row, j) or tr.t[row] - tr.t[0] >= MAX_RELEASE_S))(j)
+              for j, _ in rel]
+    rtraces = run_batch(rplants, sim.Constant(np.zeros(3 * len(rel))), int(MAX_RELEASE_S / dt) + 2, substeps=n_sub,
+                        stop=rstops, threads=threads) if rel else []
+    release = [{} for _ in range(3)]
+    for (j, p), tr in zip(rel, rtraces):
+        release[j][p] = tr.t[-1] - tr.t[0] if _open(tr, tr.steps, j) else math.inf
     rows = []
     for j, joint in enumerate(finger.JOINTS):
-        goals = {p: float(a[j]) for p, a in targets.items()}
-        bang = np.zeros(3)
-        bang[j] = b.i_max[j]
-        form = {}
-        states = {}
-        for warm in (False, True):
-            mujoco.mj_copyData(d, m, settled[warm])
-            t0 = d.time
-            left = dict(goals)
-            reached = {}
-
-            def passed(row, data):
-                """Each posture's angle: the time the joint is within 2° of it, the state as it reaches it."""
-                q = math.degrees(data.qpos[qadr[j]])
-                for p, g in list(left.items()):
-                    if p not in reached and q >= g - TOL_DEG:
-                        reached[p] = data.time - t0
-                    if q >= g:
-                        if warm:
-                            states[p] = sim.copy_state(m, data)
-                        if p in reached:
-                            del left[p]
-
-            sim.run(plant, sim.Constant(bang), int(MAX_FORM_S / dt) + 2, substeps=n_sub, hook=passed,
-                    stop=lambda row, tr: not left or tr.t[row] - tr.t[0] >= MAX_FORM_S, validate=check)
-            form[warm] = {p: reached.get(p, math.inf) for p in goals}
-        release = {}
-        for p, s in states.items():
-            mujoco.mj_copyData(d, m, s)
-            tr = sim.run(plant, off, int(MAX_RELEASE_S / dt) + 2, substeps=n_sub, validate=check,
-                         stop=lambda row, tr: _open(tr, row, j) or tr.t[row] - tr.t[0] >= MAX_RELEASE_S)
-            release[p] = tr.t[-1] - tr.t[0] if _open(tr, tr.steps, j) else math.inf
-        top = max(goals, key=goals.get)
-        per = {p: {"target_deg": goals[p], "formation_min_s": form[False][p], "formation_min_preheat_s": form[True][p],
-                   "release_min_s": release.get(p, math.inf)} for p in goals}
-        rows.append({"joint": joint, "wires": int(params.wires[joint]), "target_deg": goals[top], "posture": top,
-                     "formation_min_s": form[False][top], "formation_min_preheat_s": form[True][top],
-                     "release_min_s": release.get(top, math.inf), "per_posture": per})
+        top = max(goals[j], key=goals[j].get)
+        cold, warm = form[(j, False)], form[(j, True)]
+        per = {p: {"target_deg": goals[j][p], "formation_min_s": cold[p], "formation_min_preheat_s": warm[p],
+                   "release_min_s": release[j].get(p, math.inf)} for p in goals[j]}
+        rows.append({"joint": joint, "wires": int(params.wires[joint]), "target_deg": goals[j][top], "posture": top,
+                     "formation_min_s": cold[top], "formation_min_preheat_s": warm[top],
+                     "release_min_s": release[j].get(top, math.inf), "per_posture": per})
         if progress:
-            progress(f"{joint.upper()} ({params.wires[joint]} wires): to {goals[top]:.1f} deg in "
-                     f"{form[False][top]:.2f} s cold / {form[True][top]:.2f} s preheated, release "
-                     f"{release.get(top, math.inf):.2f} s")
+            progress(f"{joint.upper()} ({params.wires[joint]} wires): to {goals[j][top]:.1f} deg in "
+                     f"{cold[top]:.2f} s cold / {warm[top]:.2f} s preheated, release "
+                     f"{release[j].get(top, math.inf):.2f} s")
     return rows
 
 
@@ -154,8 +167,8 @@ def judge_cycles(bundles: list[dict]) -> list[dict]:
 
 
 def limits(params: finger.FingerParams = finger.FingerParams(), identifications=None,
-           progress: Callable[[str], None] | None = None) -> dict:
-    bundles = bundle_limits(params, identifications, progress)
+           progress: Callable[[str], None] | None = None, threads: int | None = None) -> dict:
+    bundles = bundle_limits(params, identifications, progress, threads)
     return {"bundles": bundles, "cycles": judge_cycles(bundles),
             "protocol": {"settle_s": SETTLE_S, "tolerance_deg": TOL_DEG, "scene": "free finger, thumb aside",
                          "formation": "one bundle at I_max from the settle state (cold / preheated by the a-PID)",
@@ -165,7 +178,8 @@ def limits(params: finger.FingerParams = finger.FingerParams(), identifications=
 _CACHE: dict[str, dict] = {}
 
 
-def cached(params: finger.FingerParams = finger.FingerParams(), identifications=None) -> dict:
+def cached(params: finger.FingerParams = finger.FingerParams(), identifications=None,
+           threads: int | None = None) -> dict:
     """:func:`limits` for a design, computed once per process (rollouts annotate their rows with it).
 
     ``identifications``: the bundles' identified controller models when not the shipped ones (their preheat
@@ -174,7 +188,7 @@ def cached(params: finger.FingerParams = finger.FingerParams(), identifications=
     if identifications is not None:
         key += json.dumps([[m.created, m.plant, m.heatup] for m in identifications], sort_keys=True, default=str)
     if key not in _CACHE:
-        _CACHE[key] = limits(params, identifications)
+        _CACHE[key] = limits(params, identifications, threads=threads)  # threads change no result
     return _CACHE[key]
 
 

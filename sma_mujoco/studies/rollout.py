@@ -397,7 +397,7 @@ def run_many(postures: Iterable[str], paces: Iterable[str], controller: str = "a
 
             if progress:
                 progress("physical limits of the design (bang-bang formation, natural release)")
-            lim = limits.cached(params, identifications)
+            lim = limits.cached(params, identifications, threads=threads)
         done: dict[int, dict] = {}
 
         def keep(i: int, row: dict) -> None:
