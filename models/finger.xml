@@ -56,8 +56,9 @@
         <equality solref="0.002 1" solimp="0.95 0.99 0.001"/>
         <default class="phalanx">
           <!-- Phalanx shells: depth 20 mm (y, docs/model.md §9.1), thickness 12 mm (z, assumed; it
-               only affects contacts).  Mass/inertia come from <inertial>, not the shells. -->
-          <geom type="box" rgba="0.85 0.82 0.76 1"/>
+               only affects contacts).  Mass/inertia come from <inertial>, not the shells.  Drawn a
+               little translucent, so that the pulleys and tendons inside them show. -->
+          <geom type="box" rgba="0.85 0.82 0.76 0.75"/>
         </default>
         <default class="load_cell">
           <!-- The tip-force rig (sma_mujoco/studies/tipforce.py, docs/model.md §11.3): its

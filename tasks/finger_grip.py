@@ -142,7 +142,7 @@ def _scene_editor(obj: GripObject | None):
         geom.size = [obj.radius_m, 0.012, 0.0]
         geom.pos = [obj.center_xz[0], 0.0, obj.center_xz[1]]
         geom.quat = [math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0]  # axis along y
-        geom.rgba = [0.35, 0.6, 0.85, 1.0]
+        geom.rgba = [0.35, 0.6, 0.85, 0.5]  # translucent: the phalanges show through it from the side
     return edit
 
 

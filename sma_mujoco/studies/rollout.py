@@ -12,6 +12,7 @@ bundle's wire count and bias (``sma_mujoco/data/controller_finger_<joint>_*.json
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass, field
@@ -127,7 +128,7 @@ def control_instants(env, release_tail_s: float = RELEASE_TAIL_S) -> tuple[np.nd
 
 
 def simulate(env, policy, *, release_tail_s: float = RELEASE_TAIL_S, per_physics_step: bool = False,
-             hook=None) -> Trace:
+             hook=None, stop=None) -> Trace:
     """Step a reset grip-task environment under ``policy`` through the simulation loop.
 
     ``policy(t, strain_ref, strain_measured, heat_expected) -> currents``.  The task's
@@ -136,6 +137,7 @@ def simulate(env, policy, *, release_tail_s: float = RELEASE_TAIL_S, per_physics
     after the cycle the loop goes on with the released reference until every joint is
     within 2° of open.  ``per_physics_step``: sample every physics step (the command still
     held for the 10 ms control period).  ``hook(row, data)``: after every sample.
+    ``stop(row, trace)``: also ends the run when true (the viewer's window closed).
     """
     t_ctrl, _, n_sub, n_cycle = control_instants(env, release_tail_s)
     ref = env.task.reference(t_ctrl)
@@ -143,15 +145,61 @@ def simulate(env, policy, *, release_tail_s: float = RELEASE_TAIL_S, per_physics
     hold = n_sub if per_physics_step else 1
     if hold > 1:
         strain_ref, heat = np.repeat(strain_ref, hold, axis=0), np.repeat(heat, hold, axis=0)
+    opened = _OpenAfter(n_cycle * hold, math.radians(OPEN_TOL_DEG))
     return sim.run(sim.finger_plant(env.physics), policy, t_ctrl.size * hold, substeps=n_sub // hold, hold=hold,
                    strain_ref=strain_ref, heat_expected=heat, hook=hook, validate=env.task.check_action,
-                   stop=_OpenAfter(n_cycle * hold, math.radians(OPEN_TOL_DEG)))
+                   stop=opened if stop is None else (lambda row, trace: opened(row, trace) or stop(row, trace)))
+
+
+class _WatchedBy:
+    """The loop's hook that calls every watcher (:func:`run_episode`) after each sample."""
+
+    def __init__(self, watchers):
+        self.watchers = tuple(watchers)
+
+    def __call__(self, row, data):
+        for w in self.watchers:
+            w(row, data)
+
+
+def load_episode(posture: str, pace: str, controller: str = "apid", *, seed: int = 0,
+                 params: finger.FingerParams = finger.FingerParams(), options: ctl.ControllerOptions | None = None,
+                 identifications=None, policy=None, disturbance=None, **task_kwargs):
+    """The grip task's environment and the policy of :func:`run_episode`, both reset: ``(env, policy)``,
+    the policy taking the loop's four arguments (:func:`simulate`)."""
+    from sma_mujoco.tasks import finger_grip
+
+    env = finger_grip.load(posture, pace, params=params, random=seed, **task_kwargs)
+    if policy is None:
+        opts = options or ctl.ControllerOptions(seed=seed)
+        policy = ctl.Controller(identifications if identifications is not None else load_bundle_identifications(params),
+                                controller, opts)
+    if disturbance is not None:
+        disturbance(env.physics)
+    env.reset()
+    if hasattr(policy, "reset"):
+        policy.reset()
+    if not getattr(policy, "uses_heat_expected", False):
+        policy = _WithoutHeat(policy)
+    return env, policy
+
+
+def grip_trace(env, trace: Trace, start_s: float, release_tail_s: float = RELEASE_TAIL_S) -> GripTrace:
+    """The :class:`GripTrace` of a trace that :func:`simulate` ran on ``env`` from ``start_s`` (the
+    simulation time at its start), with the references at the sample times."""
+    t_ctrl, dt_ctrl, _, _ = control_instants(env, release_tail_s)
+    t_sample = t_ctrl - t_ctrl[0] + start_s + dt_ctrl  # samples are taken after each control step
+    ref = env.task.reference(t_sample)
+    n = trace.steps
+    return GripTrace(trace=trace, t=t_sample[:n], q_ref_deg=np.degrees(ref.joint_angles)[:n],
+                     strain_ref_pct=(ref.strains * 100)[:n], cycle_end_s=float(env.task.cycle.duration_s))
 
 
 def run_episode(posture: str, pace: str, controller: str = "apid", *, seed: int = 0,
                 params: finger.FingerParams = finger.FingerParams(), options: ctl.ControllerOptions | None = None,
                 rrd_path: "str | Path | None" = None, identifications=None, policy=None, disturbance=None,
-                release_tail_s: float = RELEASE_TAIL_S, **task_kwargs) -> tuple[GripTrace, "trajectories.GripCycle"]:
+                release_tail_s: float = RELEASE_TAIL_S, watchers=(), stop=None,
+                **task_kwargs) -> tuple[GripTrace, "trajectories.GripCycle"]:
     """Run one grip cycle with the study's controller; returns the trace and the cycle.
 
     The environment is the dm_control grip task (same model, reset, reference and
@@ -168,44 +216,46 @@ def run_episode(posture: str, pace: str, controller: str = "apid", *, seed: int 
     ``uses_heat_expected = True`` also gets the reference's ``heat_expected``).
     ``disturbance``: called with the Physics before the reset (e.g. to set the
     bundles' ambient temperature or air speed, which live in the model).
-    """
-    from sma_mujoco.tasks import finger_grip
 
+    ``watchers``: objects with ``start(physics, cycle)`` (before the first step),
+    ``__call__(row, data)`` (after every sample), ``finish()`` (after the run) and
+    ``abort()`` (the run failed or was interrupted) — the video and stills of
+    :mod:`sma_mujoco.viz.render`, which see the state and change none of it.
+    ``stop(row, trace)``: also ends the run when true.
+    """
     if not release_tail_s >= 0:
         raise ValueError(f"release_tail_s must be ≥ 0, got {release_tail_s!r}")
-    env = finger_grip.load(posture, pace, params=params, random=seed, **task_kwargs)
-    if policy is None:
-        opts = options or ctl.ControllerOptions(seed=seed)
-        policy = ctl.Controller(identifications if identifications is not None else load_bundle_identifications(params),
-                                controller, opts)
+    env, policy = load_episode(posture, pace, controller, seed=seed, params=params, options=options,
+                               identifications=identifications, policy=policy, disturbance=disturbance, **task_kwargs)
     physics, task = env.physics, env.task
-    if disturbance is not None:
-        disturbance(physics)
-    env.reset()
-    if hasattr(policy, "reset"):
-        policy.reset()
-    if not getattr(policy, "uses_heat_expected", False):
-        policy = _WithoutHeat(policy)
+    start_s = float(physics.data.time)
     t_ctrl, dt_ctrl, _, _ = control_instants(env, release_tail_s)
-    t_sample = t_ctrl + dt_ctrl  # samples are taken after each control step
-    ref_at_sample = task.reference(t_sample)
+    ref_at_sample = task.reference(t_ctrl + dt_ctrl)  # samples are taken after each control step
     q_ref_deg = np.degrees(ref_at_sample.joint_angles)
     strain_ref_pct = ref_at_sample.strains * 100
-    recorder = None
-    if rrd_path is not None:
-        from sma_mujoco.viz import replay
-        recorder = replay.Recorder(physics.model.ptr, path=rrd_path, recording_name=f"{posture} {pace} {controller}")
+    hooks = []
+    with contextlib.ExitStack() as stack:
+        if rrd_path is not None:
+            from sma_mujoco.viz import replay
+            recorder = stack.enter_context(replay.Recorder(physics.model.ptr, path=rrd_path,
+                                                           recording_name=f"{posture} {pace} {controller}"))
 
-    def record(row, data):
-        recorder.log(data, data.time, {"q_desired_rad": np.radians(q_ref_deg[row - 1]),
-                                       "strain_reference": strain_ref_pct[row - 1] / 100})
-    trace = simulate(env, policy, release_tail_s=release_tail_s, hook=None if recorder is None else record)
-    if recorder is not None:
-        recorder.close()
-    n = trace.steps
+            def record(row, data):
+                recorder.log(data, data.time, {"q_desired_rad": np.radians(q_ref_deg[row - 1]),
+                                               "strain_reference": strain_ref_pct[row - 1] / 100})
+            hooks.append(record)
+        finished = []
+        for w in watchers:
+            stack.callback(lambda w=w: w in finished or w.abort())  # a failed or interrupted run
+            w.start(physics, task.cycle)
+            hooks.append(w)
+        hook = None if not hooks else hooks[0] if len(hooks) == 1 else _WatchedBy(hooks)
+        trace = simulate(env, policy, release_tail_s=release_tail_s, hook=hook, stop=stop)
+        for w in watchers:
+            w.finish()
+            finished.append(w)
     check_clamps(physics.bundles, physics.data.ptr)
-    return GripTrace(trace=trace, t=t_sample[:n], q_ref_deg=q_ref_deg[:n], strain_ref_pct=strain_ref_pct[:n],
-                     cycle_end_s=float(task.cycle.duration_s)), task.cycle
+    return grip_trace(env, trace, start_s, release_tail_s), task.cycle
 
 
 def summarize(trace: GripTrace, cycle, posture: str, pace: str, controller: str) -> dict:
