@@ -4,14 +4,16 @@ Data flow, one subpackage per stage (the model: ``docs/model.md``):
   wire (materials -> heat, Eq. 5-1 -> preisach, shared by plant and controller -> mechanics)
   -> bundle (the MuJoCo actuator: callbacks, state in mjData.act, readouts)
   -> testbed / finger (MJCF models) -> control (identification, inverse Preisach + a-PID)
-  -> sim (metrics) -> studies (rollouts, limits, tip force, bench, sweeps) -> viz (plots, rerun).
+  -> sim (metrics) -> studies (rollouts, limits, tip force, bench, sweeps)
+  -> viz (plots, rerun, headless frames and video, the live viewer).
 ``cli`` is the ``sma-finger`` command, ``io`` the atomic output files.
 """
 import hashlib as _hashlib
 import os as _os
 from pathlib import Path as _Path
 
-# dm_control reads MUJOCO_GL at import; default to headless unless the user chose.
+# dm_control reads MUJOCO_GL at import; default to headless unless the user chose
+# (a command that renders chooses a GL backend before that: sma_mujoco.viz.gl).
 _os.environ.setdefault("MUJOCO_GL", "disable")
 
 

@@ -181,6 +181,7 @@ def build_parser() -> argparse.ArgumentParser:
 #: The modules that contribute sub-commands, each with ``add_cli(subparsers)``, in --help order.
 COMMAND_MODULES = ("sma_mujoco.finger.sizing", "sma_mujoco.control.cli", "sma_mujoco.studies.rollout",
                    "sma_mujoco.studies.limits", "sma_mujoco.studies.tipforce", "sma_mujoco.viz.replay",
+                   "sma_mujoco.viz.view",
                    "sma_mujoco.studies.bench", "sma_mujoco.studies.sweep.cli", "sma_mujoco.studies.explore.cli")
 
 
@@ -227,6 +228,21 @@ def _stop_line(prog: str, signum: int) -> int:
     return 128 + int(signum)
 
 
+def _renders(argv: list[str]) -> bool:
+    """Whether the command line asks for headless rendering (``rollout --video``, or an
+    abbreviation argparse accepts), read before any module that imports MuJoCo is loaded:
+    the GL backend is fixed at that import (:mod:`sma_mujoco.viz.gl`)."""
+    if not argv or argv[0] != "rollout":
+        return False
+    for arg in argv[1:]:
+        if arg == "--":
+            break
+        option = arg.split("=", 1)[0]
+        if len(option) >= 3 and "--video".startswith(option):
+            return True
+    return False
+
+
 def main(argv: list[str] | None = None) -> int:
     global _stopped
     _stopped = False
@@ -235,6 +251,10 @@ def main(argv: list[str] | None = None) -> int:
     old_format = warnings.formatwarning
     warnings.formatwarning = _warning_line  # one line per warning, no source line
     try:
+        if _renders(sys.argv[1:] if argv is None else argv):
+            from sma_mujoco.viz import gl  # (imports no MuJoCo)
+
+            gl.select()  # before build_parser imports MuJoCo: it reads MUJOCO_GL once
         parser = build_parser()
         args = parser.parse_args(argv)
         if not getattr(args, "func", None):

@@ -300,17 +300,25 @@ def annotate_limits(row: dict, cycles: list[dict]) -> dict:
 
 
 def _one_of_many(k, n, p, s, path, controller, seed, params, identifications, plots_dir, progress, bar, options=None,
-                 task_kwargs=None) -> dict:
+                 task_kwargs=None, video=None) -> dict:
     """One case of :func:`run_many`: the episode, its row, its plot and progress line."""
     if bar is not None:
         bar.working_on(f"{p} {s}")
     t0 = time.perf_counter()
+    watchers = []
+    if video is not None:
+        from sma_mujoco.viz import render
+        watchers.append(render.GripVideo(video["path"], camera=video.get("camera", render.DEFAULT_CAMERA),
+                                         fps=video.get("fps", render.DEFAULT_FPS),
+                                         size=video.get("size", render.DEFAULT_SIZE), title=f"{p} / {s} / {controller}"))
     trace, cycle = run_episode(p, s, controller, seed=seed, params=params, identifications=identifications, rrd_path=path,
-                               options=options, **(task_kwargs or {}))
+                               options=options, watchers=watchers, **(task_kwargs or {}))
     row = summarize(trace, cycle, p, s, controller)
     row.update(wire_temperature_check(row["max_wire_temp_c"], params.material))
     if path is not None:
         row["rrd"] = str(path)
+    if watchers:
+        row["video"] = watchers[0].summary
     row["wall_s"] = time.perf_counter() - t0
     if plots_dir is not None:
         from sma_mujoco.viz import plots
@@ -336,23 +344,29 @@ def wire_temperature_check(max_wire_temp_c: float, material: str) -> dict:
     return {"safe_wire_temp_c": safe, "over_safe_temp": bool(max_wire_temp_c > safe)}
 
 
-def rrd_paths(rrd: "str | Path | None", cases: list[tuple[str, str]]) -> list[Path | None]:
-    """The recording of each case: ``rrd`` itself (one case) or ``<stem>_<posture>_<pace>.rrd`` beside it."""
-    if rrd is None:
+def case_paths(path: "str | Path | None", cases: list[tuple[str, str]]) -> list[Path | None]:
+    """The file of each case: ``path`` itself (one case) or ``<stem>_<posture>_<pace><suffix>`` beside it
+    (the ``--rrd`` recordings and ``--video`` files of several cycles)."""
+    if path is None:
         return [None] * len(cases)
     if len(cases) == 1:
-        return [Path(rrd)]
-    return [Path(rrd).with_name(f"{Path(rrd).stem}_{p}_{s}.rrd") for p, s in cases]
+        return [Path(path)]
+    path = Path(path)
+    return [path.with_name(f"{path.stem}_{p}_{s}{path.suffix}") for p, s in cases]
+
 
 
 def run_many(postures: Iterable[str], paces: Iterable[str], controller: str = "apid", *, seed: int = 0,
              params: finger.FingerParams = finger.FingerParams(), rrd: "str | Path | None" = None,
              plots_dir: Path | None = None, progress: Callable[[str], None] | None = None, bar=None,
              with_limits: bool = True, options: ctl.ControllerOptions | None = None, identifications=None,
-             **task_kwargs) -> dict:
+             video: dict | None = None, **task_kwargs) -> dict:
     """All posture × pace combinations; returns ``{"rollouts": [...]}`` (and ``"limits"``).
 
     ``rrd``: record to this .rrd (one case) or to ``<stem>_<posture>_<pace>.rrd`` beside it (several).
+    ``video``: ``{"path", "camera", "fps", "size"}`` — an mp4 of each cycle
+    (:class:`sma_mujoco.viz.render.GripVideo`), named as the recordings are; each row gets
+    ``"video"``: its file, frames, bytes and render time per frame.
     ``with_limits``: judge every row against the design's physical limits (:mod:`sma_mujoco.studies.limits`,
     computed once per design and process).  ``identifications``: the bundles' identified controller
     models (MCP, PIP, DIP), given explicitly; default: the shipped ones for the design's wire
@@ -361,7 +375,8 @@ def run_many(postures: Iterable[str], paces: Iterable[str], controller: str = "a
     """
     cases = [(p, s) for p in postures for s in paces]
     identifications = identifications if identifications is not None else load_bundle_identifications(params)
-    paths = rrd_paths(rrd, cases)
+    paths = case_paths(rrd, cases)
+    videos = case_paths(None if video is None else video["path"], cases)
     rows = []
     lim = None
     try:
@@ -371,9 +386,10 @@ def run_many(postures: Iterable[str], paces: Iterable[str], controller: str = "a
             if progress:
                 progress("physical limits of the design (bang-bang formation, natural release)")
             lim = limits.cached(params, identifications)
-        for k, ((p, s), path) in enumerate(zip(cases, paths), 1):
+        for k, ((p, s), path, vpath) in enumerate(zip(cases, paths, videos), 1):
             rows.append(_one_of_many(k, len(cases), p, s, path, controller, seed, params, identifications, plots_dir,
-                                     progress, bar, options, task_kwargs))
+                                     progress, bar, options, task_kwargs,
+                                     None if vpath is None else dict(video, path=vpath)))
             if lim is not None:
                 annotate_limits(rows[-1], lim["cycles"])
     except KeyboardInterrupt as exc:
@@ -441,6 +457,8 @@ def add_cli(sub) -> None:
     p.add_argument("--json", metavar="PATH", help="write the rollout table as JSON (atomically)")
     p.add_argument("--plots", metavar="DIR", help="write one PNG per grip cycle (angles, strains, temperatures, currents)")
     p.add_argument("--rrd", metavar="PATH", help="record the rollouts to a rerun .rrd file")
+    from sma_mujoco.viz import render
+    render.add_video_arguments(p)
     p.set_defaults(func=cmd_rollout)
 
 
@@ -458,12 +476,16 @@ def cmd_rollout(args) -> int:
     options = ctl.ControllerOptions(noise_std=args.noise / 100.0, seed=args.seed)
     check_output_file(args.json, "--json")
     check_output_dir(args.plots, "--plots")
-    for path in rrd_paths(args.rrd, [(p, s) for p in postures for s in paces]):
+    cases = [(p, s) for p in postures for s in paces]
+    for path in case_paths(args.rrd, cases):
         check_output_file(path, "--rrd")
+    from sma_mujoco.viz import render
+    video = render.video_request(args, case_paths(args.video, cases))  # the GL backend is checked here
     with progress.Progress(len(postures) * len(paces), "rollout", "grip cycles") as bar:
         result = run_many(postures, paces, args.controller, seed=args.seed, rrd=args.rrd,
                           plots_dir=Path(args.plots) if args.plots else None, progress=bar.say, bar=bar,
-                          with_limits=not args.no_limits, options=options, init_noise_deg=args.init_noise_deg)
+                          with_limits=not args.no_limits, options=options, init_noise_deg=args.init_noise_deg,
+                          video=video)
     interrupted = result.pop("interrupted", False)
     unfinished = result.pop("unfinished", [])
     signum = result.pop("signal", 2)
@@ -481,6 +503,10 @@ def cmd_rollout(args) -> int:
     for row in result["rollouts"]:
         if "rrd" in row:
             print(f"wrote {row['rrd']}  (open it with: sma-finger replay {row['rrd']})")
+        if "video" in row:
+            v = row["video"]
+            print(f"wrote {v['video']}  ({v['frames']} frames at {v['fps']:g} fps, {v['bytes'] / 1e6:.2f} MB, "
+                  f"{v['render_ms_per_frame']:.0f} ms a frame to render)")
     if interrupted:
         kept = f"{len(result['rollouts'])} finished grip cycle(s) kept" + (f" in {args.json}" if args.json else "")
         interrupts.set_hint(f"{kept}; not run: {', '.join(unfinished)}")

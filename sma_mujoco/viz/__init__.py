@@ -1,2 +1,4 @@
 """Looking at results: matplotlib figures (characterisation, control experiments, grip
-cycles) and rerun recordings of grip cycles."""
+cycles), rerun recordings of grip cycles, headless frames and videos of the scene's
+cameras (``render``, through the GL backend ``gl`` chooses) and MuJoCo's live viewer
+(``view``)."""

@@ -307,23 +307,28 @@ class GripVideo:
 
 
 class Stills:
-    """A rollout watcher that keeps the frames at given simulated times (copies, in order)."""
+    """A rollout watcher that keeps the frames at given simulated times (copies, in order; the
+    first sample at or after each time).  ``title``: the overlay of :class:`GripVideo` with it."""
 
     def __init__(self, times_s, *, camera: str = DEFAULT_CAMERA, size: tuple[int, int] = DEFAULT_SIZE,
-                 text=None):
+                 title: str | None = None):
         self.times = sorted(float(t) for t in times_s)
-        self.camera, self.size, self.text = camera, size, text
+        self.camera, self.size, self.title = camera, size, title
         self.frames: list[np.ndarray] = []
         self.renderer = None
 
     def start(self, physics, cycle) -> None:
         self.renderer = FrameRenderer(physics.model.ptr, self.camera, self.size)
+        self._text = None if self.title is None else _Overlay(self.title, cycle)
         self._t0 = float(physics.data.time)
+        self(0, physics.data.ptr)
 
     def __call__(self, row: int, data) -> None:
+        t = data.time - self._t0
         k = len(self.frames)
-        if k < len(self.times) and data.time - self._t0 >= self.times[k] - 1e-9:
-            self.frames.append(self.renderer.render(data, self.text).copy())
+        while k < len(self.times) and t >= self.times[k] - 1e-9:
+            self.frames.append(self.renderer.render(data, None if self._text is None else self._text(t)).copy())
+            k += 1
 
     def finish(self) -> list[np.ndarray]:
         self.renderer.close()
@@ -332,3 +337,55 @@ class Stills:
     def abort(self) -> None:
         if self.renderer is not None:
             self.renderer.close()
+
+
+# ----------------------------------------------------------------------------- command line
+def _size_arg(text: str) -> tuple[int, int]:
+    import argparse
+
+    try:
+        return parse_size(text, "")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).strip()) from None
+
+
+def _fps_arg(text: str) -> int:
+    import argparse
+
+    try:
+        fps = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer frame rate, got {text!r}") from None
+    if not 1 <= fps <= 120:
+        raise argparse.ArgumentTypeError(f"must be in 1..120 frames per second, got {fps}")
+    return fps
+
+
+def add_video_arguments(p) -> None:
+    """``--video PATH.mp4 [--camera NAME] [--fps N] [--size WxH]`` of ``sma-finger rollout``."""
+    p.add_argument("--video", metavar="PATH.mp4",
+                   help="render each grip cycle headless into an H.264 mp4 at real-time speed (EGL, else OSMesa); "
+                        "several cycles: PATH_<posture>_<pace>.mp4")
+    p.add_argument("--camera", choices=CAMERAS, default=None,
+                   help=f"the scene camera of --video (default {DEFAULT_CAMERA})")
+    p.add_argument("--fps", type=_fps_arg, default=None, metavar="N",
+                   help=f"frames per second of simulated time for --video (default {DEFAULT_FPS})")
+    p.add_argument("--size", type=_size_arg, default=None, metavar="WxH",
+                   help=f"frame size of --video in pixels, even numbers (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})")
+
+
+def video_request(args, paths: list) -> dict | None:
+    """The ``video=`` of ``rollout.run_many`` from the parsed arguments, every output path checked and
+    the GL backend required (:func:`sma_mujoco.viz.gl.require`) before anything runs; None without
+    ``--video``."""
+    if args.video is None:
+        given = [f"--{k}" for k in ("camera", "fps", "size") if getattr(args, k) is not None]
+        if given:
+            raise ValueError(f"{', '.join(given)}: only with --video PATH.mp4")
+        return None
+    check_video_path(args.video)
+    for path in paths:
+        check_video_path(path)
+    gl.require()
+    return {"path": args.video, "camera": args.camera or DEFAULT_CAMERA, "fps": args.fps or DEFAULT_FPS,
+            "size": args.size or DEFAULT_SIZE}
