@@ -145,7 +145,11 @@ def test_only_a_video_request_selects_a_gl_backend():
 ])
 def test_video_arguments_are_checked_before_anything_runs(tmp_path, capsys, monkeypatch, args, message):
     monkeypatch.chdir(tmp_path)
-    assert cli.main(["rollout", "--posture", "tip_palmar", "--pace", "fast", *args]) == 2
+    try:
+        rc = cli.main(["rollout", "--posture", "tip_palmar", "--pace", "fast", *args])
+    except SystemExit as exc:  # argparse's usage errors
+        rc = exc.code
+    assert rc == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
     assert list(tmp_path.iterdir()) == []

@@ -99,6 +99,7 @@ def select() -> str | None:
     hint = ("" if asked not in UNCHOSEN else
             "; headless rendering needs Mesa's EGL (libegl1) or OSMesa (libosmesa6), or a GPU driver's EGL")
     _choice = (None, f"no OpenGL backend renders here ({'; '.join(failures)}){hint}")
+    os.environ["MUJOCO_GL"] = "disable"  # dm_control would fail at its import on a backend that does not work
     return None
 
 

@@ -120,10 +120,12 @@ class FrameRenderer:
     """
 
     def __init__(self, model: mujoco.MjModel, camera: str = DEFAULT_CAMERA, size: tuple[int, int] = DEFAULT_SIZE, *,
-                 look: bool = True, font_scale: int = 150):
+                 look: bool = True, font_scale: int | None = None):
         backend = gl.require()
         self.model = model
         self.width, self.height = (int(v) for v in size)
+        if font_scale is None:  # the overlay's text: about a third of the frame's width
+            font_scale = 50 if self.width < 320 else 100 if self.width < 560 else 150
         self._ctx = self._con = None
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
