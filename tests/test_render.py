@@ -232,3 +232,41 @@ def test_view_runs_one_grip_cycle_live_and_exits_0(virtual_display):
     line = next(ln for ln in run.stdout.splitlines() if ln.startswith("cycle 1:"))
     assert "formation 0." in line and "release lag" in line  # the controller formed the pinch
     assert "viewer updates" in line
+
+
+def test_live_view_syncs_at_60_hz_of_simulated_time_and_waits_for_the_wall_clock():
+    """The viewer's hook: a window update every 1/60 s of simulated time, then a sleep until the wall
+    clock has caught up (real time); the run stops when the window is closed."""
+    import contextlib
+    from types import SimpleNamespace
+
+    from sma_mujoco.viz import view
+
+    class Window:
+        def __init__(self):
+            self.syncs, self.open = 0, True
+
+        def lock(self):
+            return contextlib.nullcontext()
+
+        def sync(self):
+            self.syncs += 1
+
+        def is_running(self):
+            return self.open
+
+    wall = [100.0]
+    slept = []
+    window = Window()
+    live = view.Live(window, SimpleNamespace(paint=lambda data: None), clock=lambda: wall[0],
+                     sleep=lambda s: (slept.append(s), wall.__setitem__(0, wall[0] + s)))
+    data = SimpleNamespace(time=2.0)
+    live.restart(data)
+    for row in range(1, 101):  # 1 s of 10 ms control steps, computed in no time
+        data.time = 2.0 + 0.01 * row
+        live(row, data)
+    assert window.syncs == pytest.approx(50, abs=1)  # every other 10 ms step: ≥ 1/60 s apart
+    assert wall[0] - 100.0 == pytest.approx(1.0, abs=0.02)  # one simulated second took one second
+    assert not live.closed(100, None)
+    window.open = False
+    assert live.closed(101, None)
