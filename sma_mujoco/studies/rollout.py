@@ -229,14 +229,15 @@ def run_episode(posture: str, pace: str, controller: str = "apid", *, seed: int 
                                identifications=identifications, policy=policy, disturbance=disturbance, **task_kwargs)
     physics, task = env.physics, env.task
     start_s = float(physics.data.time)
-    t_ctrl, dt_ctrl, _, _ = control_instants(env, release_tail_s)
-    ref_at_sample = task.reference(t_ctrl + dt_ctrl)  # samples are taken after each control step
-    q_ref_deg = np.degrees(ref_at_sample.joint_angles)
-    strain_ref_pct = ref_at_sample.strains * 100
     hooks = []
     with contextlib.ExitStack() as stack:
         if rrd_path is not None:
             from sma_mujoco.viz import replay
+
+            t_ctrl, dt_ctrl, _, _ = control_instants(env, release_tail_s)
+            ref_at_sample = task.reference(t_ctrl + dt_ctrl)  # samples are taken after each control step
+            q_ref_deg = np.degrees(ref_at_sample.joint_angles)
+            strain_ref_pct = ref_at_sample.strains * 100
             recorder = stack.enter_context(replay.Recorder(physics.model.ptr, path=rrd_path,
                                                            recording_name=f"{posture} {pace} {controller}"))
 
