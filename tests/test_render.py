@@ -175,6 +175,7 @@ def test_look_colours_bundles_and_tendons_by_wire_temperature():
     from sma_mujoco.bundle.actuator import Slot
 
     model = finger.build_model()
+    assert {model.camera(i).name for i in range(model.ncam)} == set(render.CAMERAS)  # the scene's cameras
     data = mujoco.MjData(model)
     look = render.Look(model)
     before = model.body_mass.copy(), model.dof_damping.copy()

@@ -5,7 +5,7 @@
   :mod:`sma_mujoco.viz.gl` chose, with a text overlay; frames are RGB ``uint8``.
 * :class:`Look` — the finger drawn as the rerun view draws it: the three SMA bundles
   in the palm and their tendons coloured by their wire temperature (blue at ambient →
-  red at ``replay.HOT_C``), the tendons drawn :data:`TENDON_DRAW_RADIUS_M` thick.  It
+  red at ``replay.HOT_C``), the tendons drawn with a :data:`TENDON_DRAW_RADIUS_M` radius.  It
   writes visual fields of the model only (``tendon_rgba``, ``tendon_width``, the
   bundles' ``geom_rgba``), which no physics reads: rendering leaves the simulation
   unchanged (``tests/test_render.py``).
