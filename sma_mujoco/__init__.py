@@ -4,7 +4,8 @@ Data flow, one subpackage per stage (the model: ``docs/model.md``):
   wire (materials -> heat, Eq. 5-1 -> preisach, shared by plant and controller -> mechanics)
   -> bundle (the MuJoCo actuator: callbacks, state in mjData.act, readouts)
   -> testbed / finger (MJCF models) -> control (identification, inverse Preisach + a-PID)
-  -> sim (metrics) -> studies (rollouts, limits, tip force, bench, sweeps) -> viz (plots, rerun).
+  -> sim (metrics) -> studies (rollouts, limits, tip force, bench, sweeps)
+  -> viz (plots, rerun, headless frames and video, the live viewer).
 ``cli`` is the ``sma-finger`` command, ``io`` the atomic output files, ``constants`` the values
 every stage shares (the default wire, the palm's bundle length).  A wire is parsed once where it
 enters (``wire.materials.parse_material``) and travels as one ``WireMaterial``.
@@ -13,7 +14,8 @@ import hashlib as _hashlib
 import os as _os
 from pathlib import Path as _Path
 
-# dm_control reads MUJOCO_GL at import; default to headless unless the user chose.
+# dm_control reads MUJOCO_GL at import; default to headless unless the user chose
+# (a command that renders chooses a GL backend before that: sma_mujoco.viz.gl).
 _os.environ.setdefault("MUJOCO_GL", "disable")
 
 

@@ -12,6 +12,7 @@ bundle's wire count and bias (``sma_mujoco/data/controller_finger_<joint>_*.json
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass, field
@@ -128,7 +129,7 @@ def control_instants(env, release_tail_s: float = RELEASE_TAIL_S) -> tuple[np.nd
 
 
 def simulate(env, policy, *, release_tail_s: float = RELEASE_TAIL_S, per_physics_step: bool = False,
-             hook=None) -> Trace:
+             hook=None, stop=None) -> Trace:
     """Step a reset grip-task environment under ``policy`` through the simulation loop.
 
     ``policy(t, strain_ref, strain_measured, heat_expected) -> currents``.  The task's
@@ -137,6 +138,7 @@ def simulate(env, policy, *, release_tail_s: float = RELEASE_TAIL_S, per_physics
     after the cycle the loop goes on with the released reference until every joint is
     within 2° of open.  ``per_physics_step``: sample every physics step (the command still
     held for the 10 ms control period).  ``hook(row, data)``: after every sample.
+    ``stop(row, trace)``: also ends the run when true (the viewer's window closed).
     """
     t_ctrl, _, n_sub, n_cycle = control_instants(env, release_tail_s)
     ref = env.task.reference(t_ctrl)
@@ -144,15 +146,61 @@ def simulate(env, policy, *, release_tail_s: float = RELEASE_TAIL_S, per_physics
     hold = n_sub if per_physics_step else 1
     if hold > 1:
         strain_ref, heat = np.repeat(strain_ref, hold, axis=0), np.repeat(heat, hold, axis=0)
+    opened = _OpenAfter(n_cycle * hold, math.radians(OPEN_TOL_DEG))
     return sim.run(sim.finger_plant(env.physics), policy, t_ctrl.size * hold, substeps=n_sub // hold, hold=hold,
                    strain_ref=strain_ref, heat_expected=heat, hook=hook, validate=env.task.check_action,
-                   stop=_OpenAfter(n_cycle * hold, math.radians(OPEN_TOL_DEG)))
+                   stop=opened if stop is None else (lambda row, trace: opened(row, trace) or stop(row, trace)))
+
+
+class _WatchedBy:
+    """The loop's hook that calls every watcher (:func:`run_episode`) after each sample."""
+
+    def __init__(self, watchers):
+        self.watchers = tuple(watchers)
+
+    def __call__(self, row, data):
+        for w in self.watchers:
+            w(row, data)
+
+
+def load_episode(posture: str, pace: str, controller: str = "apid", *, seed: int = 0,
+                 params: finger.FingerParams = finger.FingerParams(), options: ctl.ControllerOptions | None = None,
+                 identifications=None, policy=None, disturbance=None, **task_kwargs):
+    """The grip task's environment and the policy of :func:`run_episode`, both reset: ``(env, policy)``,
+    the policy taking the loop's four arguments (:func:`simulate`)."""
+    from sma_mujoco.tasks import finger_grip
+
+    env = finger_grip.load(posture, pace, params=params, random=seed, **task_kwargs)
+    if policy is None:
+        opts = options or ctl.ControllerOptions(seed=seed)
+        policy = ctl.Controller(identifications if identifications is not None else load_bundle_identifications(params),
+                                controller, opts)
+    if disturbance is not None:
+        disturbance(env.physics)
+    env.reset()
+    if hasattr(policy, "reset"):
+        policy.reset()
+    if not getattr(policy, "uses_heat_expected", False):
+        policy = _WithoutHeat(policy)
+    return env, policy
+
+
+def grip_trace(env, trace: Trace, start_s: float, release_tail_s: float = RELEASE_TAIL_S) -> GripTrace:
+    """The :class:`GripTrace` of a trace that :func:`simulate` ran on ``env`` from ``start_s`` (the
+    simulation time at its start), with the references at the sample times."""
+    t_ctrl, dt_ctrl, _, _ = control_instants(env, release_tail_s)
+    t_sample = t_ctrl - t_ctrl[0] + start_s + dt_ctrl  # samples are taken after each control step
+    ref = env.task.reference(t_sample)
+    n = trace.steps
+    return GripTrace(trace=trace, t=t_sample[:n], q_ref_deg=np.degrees(ref.joint_angles)[:n],
+                     strain_ref_pct=(ref.strains * 100)[:n], cycle_end_s=float(env.task.cycle.duration_s))
 
 
 def run_episode(posture: str, pace: str, controller: str = "apid", *, seed: int = 0,
                 params: finger.FingerParams = finger.FingerParams(), options: ctl.ControllerOptions | None = None,
                 rrd_path: "str | Path | None" = None, identifications=None, policy=None, disturbance=None,
-                release_tail_s: float = RELEASE_TAIL_S, **task_kwargs) -> tuple[GripTrace, "trajectories.GripCycle"]:
+                release_tail_s: float = RELEASE_TAIL_S, watchers=(), stop=None,
+                **task_kwargs) -> tuple[GripTrace, "trajectories.GripCycle"]:
     """Run one grip cycle with the study's controller; returns the trace and the cycle.
 
     The environment is the dm_control grip task (same model, reset, reference and
@@ -169,44 +217,47 @@ def run_episode(posture: str, pace: str, controller: str = "apid", *, seed: int 
     ``uses_heat_expected = True`` also gets the reference's ``heat_expected``).
     ``disturbance``: called with the Physics before the reset (e.g. to set the
     bundles' ambient temperature or air speed, which live in the model).
-    """
-    from sma_mujoco.tasks import finger_grip
 
+    ``watchers``: objects with ``start(physics, cycle)`` (before the first step),
+    ``__call__(row, data)`` (after every sample), ``finish()`` (after the run) and
+    ``abort()`` (the run failed or was interrupted) — the video and stills of
+    :mod:`sma_mujoco.viz.render`, which see the state and change none of it.
+    ``stop(row, trace)``: also ends the run when true.
+    """
     if not release_tail_s >= 0:
         raise ValueError(f"release_tail_s must be ≥ 0, got {release_tail_s!r}")
-    env = finger_grip.load(posture, pace, params=params, random=seed, **task_kwargs)
-    if policy is None:
-        opts = options or ctl.ControllerOptions(seed=seed)
-        policy = ctl.Controller(identifications if identifications is not None else load_bundle_identifications(params),
-                                controller, opts)
+    env, policy = load_episode(posture, pace, controller, seed=seed, params=params, options=options,
+                               identifications=identifications, policy=policy, disturbance=disturbance, **task_kwargs)
     physics, task = env.physics, env.task
-    if disturbance is not None:
-        disturbance(physics)
-    env.reset()
-    if hasattr(policy, "reset"):
-        policy.reset()
-    if not getattr(policy, "uses_heat_expected", False):
-        policy = _WithoutHeat(policy)
-    t_ctrl, dt_ctrl, _, _ = control_instants(env, release_tail_s)
-    t_sample = t_ctrl + dt_ctrl  # samples are taken after each control step
-    ref_at_sample = task.reference(t_sample)
-    q_ref_deg = np.degrees(ref_at_sample.joint_angles)
-    strain_ref_pct = ref_at_sample.strains * 100
-    recorder = None
-    if rrd_path is not None:
-        from sma_mujoco.viz import replay
-        recorder = replay.Recorder(physics.model.ptr, path=rrd_path, recording_name=f"{posture} {pace} {controller}")
+    start_s = float(physics.data.time)
+    hooks = []
+    with contextlib.ExitStack() as stack:
+        if rrd_path is not None:
+            from sma_mujoco.viz import replay
 
-    def record(row, data):
-        recorder.log(data, data.time, {"q_desired_rad": np.radians(q_ref_deg[row - 1]),
-                                       "strain_reference": strain_ref_pct[row - 1] / 100})
-    trace = simulate(env, policy, release_tail_s=release_tail_s, hook=None if recorder is None else record)
-    if recorder is not None:
-        recorder.close()
-    n = trace.steps
+            t_ctrl, dt_ctrl, _, _ = control_instants(env, release_tail_s)
+            ref_at_sample = task.reference(t_ctrl + dt_ctrl)  # samples are taken after each control step
+            q_ref_deg = np.degrees(ref_at_sample.joint_angles)
+            strain_ref_pct = ref_at_sample.strains * 100
+            recorder = stack.enter_context(replay.Recorder(physics.model.ptr, path=rrd_path,
+                                                           recording_name=f"{posture} {pace} {controller}"))
+
+            def record(row, data):
+                recorder.log(data, data.time, {"q_desired_rad": np.radians(q_ref_deg[row - 1]),
+                                               "strain_reference": strain_ref_pct[row - 1] / 100})
+            hooks.append(record)
+        finished = []
+        for w in watchers:
+            stack.callback(lambda w=w: w in finished or w.abort())  # a failed or interrupted run
+            w.start(physics, task.cycle)
+            hooks.append(w)
+        hook = None if not hooks else hooks[0] if len(hooks) == 1 else _WatchedBy(hooks)
+        trace = simulate(env, policy, release_tail_s=release_tail_s, hook=hook, stop=stop)
+        for w in watchers:
+            w.finish()
+            finished.append(w)
     check_clamps(physics.bundles, physics.data.ptr)
-    return GripTrace(trace=trace, t=t_sample[:n], q_ref_deg=q_ref_deg[:n], strain_ref_pct=strain_ref_pct[:n],
-                     cycle_end_s=float(task.cycle.duration_s)), task.cycle
+    return grip_trace(env, trace, start_s, release_tail_s), task.cycle
 
 
 def _layout_key(model) -> tuple:
@@ -320,23 +371,33 @@ def annotate_limits(row: dict, cycles: list[dict]) -> dict:
 
 
 def _one_of_many(k, n, p, s, path, controller, seed, params, identifications, plots_dir, progress, bar, options=None,
-                 task_kwargs=None) -> dict:
-    """One case of :func:`run_many` on the one-finger loop (a recorded case): the episode, its row."""
+                 task_kwargs=None, video=None) -> dict:
+    """One case of :func:`run_many` on the one-finger loop (a recorded or filmed case): the episode, its row."""
     if bar is not None:
         bar.working_on(f"{p} {s}")
     t0 = time.perf_counter()
+    watchers = []
+    if video is not None:
+        from sma_mujoco.viz import render
+        watchers.append(render.GripVideo(video["path"], camera=video.get("camera", render.DEFAULT_CAMERA),
+                                         fps=video.get("fps", render.DEFAULT_FPS),
+                                         size=video.get("size", render.DEFAULT_SIZE), title=f"{p} / {s} / {controller}"))
     trace, cycle = run_episode(p, s, controller, seed=seed, params=params, identifications=identifications, rrd_path=path,
-                               options=options, **(task_kwargs or {}))
-    return _row_of(k, n, p, s, trace, cycle, path, controller, params, plots_dir, progress, bar,
-                   time.perf_counter() - t0)
+                               options=options, watchers=watchers, **(task_kwargs or {}))
+    row = _row_of(k, n, p, s, trace, cycle, path, controller, params, plots_dir, progress, bar,
+                  time.perf_counter() - t0, watchers)
+    return row
 
 
-def _row_of(k, n, p, s, trace, cycle, path, controller, params, plots_dir, progress, bar, wall_s) -> dict:
+def _row_of(k, n, p, s, trace, cycle, path, controller, params, plots_dir, progress, bar, wall_s,
+            watchers=()) -> dict:
     """A finished case of :func:`run_many`: its row, its plot and progress line."""
     row = summarize(trace, cycle, p, s, controller)
     row.update(wire_temperature_check(row["max_wire_temp_c"], params.material))
     if path is not None:
         row["rrd"] = str(path)
+    if watchers:
+        row["video"] = watchers[0].summary
     row["wall_s"] = wall_s
     if plots_dir is not None:
         from sma_mujoco.viz import plots
@@ -360,35 +421,42 @@ def wire_temperature_check(max_wire_temp_c: float, material: WireMaterial) -> di
     return {"safe_wire_temp_c": safe, "over_safe_temp": bool(max_wire_temp_c > safe)}
 
 
-def rrd_paths(rrd: "str | Path | None", cases: list[tuple[str, str]]) -> list[Path | None]:
-    """The recording of each case: ``rrd`` itself (one case) or ``<stem>_<posture>_<pace>.rrd`` beside it."""
-    if rrd is None:
+def case_paths(path: "str | Path | None", cases: list[tuple[str, str]]) -> list[Path | None]:
+    """The file of each case: ``path`` itself (one case) or ``<stem>_<posture>_<pace><suffix>`` beside it
+    (the ``--rrd`` recordings and ``--video`` files of several cycles)."""
+    if path is None:
         return [None] * len(cases)
     if len(cases) == 1:
-        return [Path(rrd)]
-    return [Path(rrd).with_name(f"{Path(rrd).stem}_{p}_{s}.rrd") for p, s in cases]
+        return [Path(path)]
+    path = Path(path)
+    return [path.with_name(f"{path.stem}_{p}_{s}{path.suffix}") for p, s in cases]
+
 
 
 def run_many(postures: Iterable[str], paces: Iterable[str], controller: str = "apid", *, seed: int = 0,
              params: finger.FingerParams = finger.FingerParams(), rrd: "str | Path | None" = None,
              plots_dir: Path | None = None, progress: Callable[[str], None] | None = None, bar=None,
              with_limits: bool = True, options: ctl.ControllerOptions | None = None, identifications=None,
-             threads: int | None = None, **task_kwargs) -> dict:
+             threads: int | None = None, video: dict | None = None, **task_kwargs) -> dict:
     """All posture × pace combinations; returns ``{"rollouts": [...]}`` (and ``"limits"``).
 
     ``rrd``: record to this .rrd (one case) or to ``<stem>_<posture>_<pace>.rrd`` beside it (several).
+    ``video``: ``{"path", "camera", "fps", "size"}`` — an mp4 of each cycle
+    (:class:`sma_mujoco.viz.render.GripVideo`), named as the recordings are; each row gets
+    ``"video"``: its file, frames, bytes and render time per frame.
     ``with_limits``: judge every row against the design's physical limits (:mod:`sma_mujoco.studies.limits`,
     computed once per design and process).  ``identifications``: the bundles' identified controller
     models (MCP, PIP, DIP), given explicitly; default: the shipped ones for the design's wire
     counts (:func:`load_bundle_identifications`).  Interrupted (Ctrl-C), it returns what finished, with
     ``"interrupted": true`` and the ``"unfinished"`` cases; the caller decides what to do with them.
     The cases run at once on the batch engine (:func:`run_episodes`, ``threads`` threads; the
-    rows are those of one-at-a-time rollouts); a recorded case (``rrd``) runs on the one-finger
-    loop, whose per-sample hook writes the recording.
+    rows are those of one-at-a-time rollouts); a recorded (``rrd``) or filmed (``video``) case
+    runs on the one-finger loop, whose per-sample hook writes the recording or the frames.
     """
     cases = [(p, s) for p in postures for s in paces]
     identifications = identifications if identifications is not None else load_bundle_identifications(params)
-    paths = rrd_paths(rrd, cases)
+    paths = case_paths(rrd, cases)
+    videos = case_paths(None if video is None else video["path"], cases)
     rows = []
     lim = None
     try:
@@ -405,12 +473,14 @@ def run_many(postures: Iterable[str], paces: Iterable[str], controller: str = "a
                 annotate_limits(row, lim["cycles"])
             done[i] = row
 
-        recorded = [i for i, path in enumerate(paths) if path is not None]
-        batched = [i for i, path in enumerate(paths) if path is None]
-        for i in recorded:
-            (p, s), path = cases[i], paths[i]
+        # a recorded or filmed case needs the one-finger loop's per-sample hook
+        watched = [i for i in range(len(cases)) if paths[i] is not None or videos[i] is not None]
+        batched = [i for i in range(len(cases)) if i not in watched]
+        for i in watched:
+            (p, s), path, vpath = cases[i], paths[i], videos[i]
             keep(i, _one_of_many(len(done) + 1, len(cases), p, s, path, controller, seed, params, identifications,
-                                 plots_dir, progress, bar, options, task_kwargs))
+                                 plots_dir, progress, bar, options, task_kwargs,
+                                 None if vpath is None else dict(video, path=vpath)))
         if batched:
             if bar is not None:
                 bar.working_on(f"{len(batched)} grip cycle(s) at once")
@@ -496,7 +566,9 @@ def add_cli(sub) -> None:
     p.add_argument("--rrd", metavar="PATH", help="record the rollouts to a rerun .rrd file (recorded cycles run "
                                                   "one at a time)")
     from sma_mujoco.cli import add_threads_arg
+    from sma_mujoco.viz import render
     add_threads_arg(p)
+    render.add_video_arguments(p)
     p.set_defaults(func=cmd_rollout)
 
 
@@ -514,15 +586,18 @@ def cmd_rollout(args) -> int:
     options = ctl.ControllerOptions(noise_std=args.noise / 100.0, seed=args.seed)
     check_output_file(args.json, "--json")
     check_output_dir(args.plots, "--plots")
-    for path in rrd_paths(args.rrd, [(p, s) for p in postures for s in paces]):
+    cases = [(p, s) for p in postures for s in paces]
+    for path in case_paths(args.rrd, cases):
         check_output_file(path, "--rrd")
     params = finger.FingerParams(material=args.material)
     identifications = bundle_identifications(params)
+    from sma_mujoco.viz import render
+    video = render.video_request(args, case_paths(args.video, cases))  # the GL backend is checked here
     with progress.Progress(len(postures) * len(paces), "rollout", "grip cycles") as bar:
         result = run_many(postures, paces, args.controller, seed=args.seed, params=params, rrd=args.rrd,
                           plots_dir=Path(args.plots) if args.plots else None, progress=bar.say, bar=bar,
                           with_limits=not args.no_limits, options=options, identifications=identifications,
-                          init_noise_deg=args.init_noise_deg, threads=args.threads)
+                          init_noise_deg=args.init_noise_deg, threads=args.threads, video=video)
     interrupted = result.pop("interrupted", False)
     unfinished = result.pop("unfinished", [])
     signum = result.pop("signal", 2)
@@ -540,6 +615,10 @@ def cmd_rollout(args) -> int:
     for row in result["rollouts"]:
         if "rrd" in row:
             print(f"wrote {row['rrd']}  (open it with: sma-finger replay {row['rrd']})")
+        if "video" in row:
+            v = row["video"]
+            print(f"wrote {v['video']}  ({v['frames']} frames at {v['fps']:g} fps, {v['bytes'] / 1e6:.2f} MB, "
+                  f"{v['render_ms_per_frame']:.0f} ms a frame to render)")
     if interrupted:
         kept = f"{len(result['rollouts'])} finished grip cycle(s) kept" + (f" in {args.json}" if args.json else "")
         interrupts.set_hint(f"{kept}; not run: {', '.join(unfinished)}")
