@@ -172,7 +172,7 @@ def test_look_colours_bundles_and_tendons_by_wire_temperature():
     import mujoco
 
     from sma_mujoco import finger
-    from sma_mujoco.bundle.actuator import Slot
+    from sma_mujoco.bundle.params import Slot
 
     model = finger.build_model()
     assert {model.camera(i).name for i in range(model.ncam)} == set(render.CAMERAS)  # the scene's cameras

@@ -80,7 +80,7 @@ class Look:
     """Colours the bundles and their tendons by wire temperature (module docstring)."""
 
     def __init__(self, model: mujoco.MjModel):
-        from sma_mujoco.bundle.actuator import BundleReadout
+        from sma_mujoco.bundle.readout import BundleReadout
 
         self.model = model
         try:
