@@ -100,6 +100,21 @@ def test_inverse_round_trip(history, target):
     assert y == pytest.approx(expected, abs=1e-7)
 
 
+@pytest.mark.parametrize("table", [TABLE, SYNTH], ids=["plant", "gaussian"])
+def test_a_vanishing_minor_loop_changes_the_output_by_a_vanishing_amount(table):
+    """docs/model.md §3.2: F is continuous and 0 on α = β, also inside a cell the diagonal cuts
+    (bilinear there gave F(β⁺, β) = F(u_i+1, u_i)·f·(1 − f): a finite step for a vanishing loop)."""
+    span = table.hi - table.lo
+    delta = 3 * preisach.REVERSAL_EPS * span   # just above the reversal threshold: a real extremum
+    slope = float(np.max(np.diff(table.values, axis=0))) / table.du
+    for x in np.linspace(table.lo + 0.01 * span, table.hi - 0.01 * span, 997):
+        assert 0.0 <= table(x + delta, x) <= 1.01 * slope * delta
+        p = Preisach(table)
+        y = p.run([table.hi, x, x + delta, x])   # down to x, a tiny rise, back: the loop closes
+        assert len(p.memory()) == 3              # the rise was stored (and wiped again)
+        assert abs(y[2] - y[1]) <= 1.01 * slope * delta and y[3] == pytest.approx(y[1], abs=1e-15)
+
+
 def test_inverse_respects_wiping_out():
     p = Preisach(SYNTH)
     p.run([0.8, 0.3])

@@ -4,7 +4,8 @@ Numerical form (§2.8.5 of the study): the Preisach triangle α ≥ β is discre
 on an n-level uniform grid ``u_k = lo + k·du`` and the model is stored as its
 **Everett function** ``F(α, β) = y_α − y_αβ`` (Eq. 2-8): the output drop when the
 input, raised from its minimum to α, is lowered to β.  Values between grid
-nodes come from bilinear interpolation.
+nodes come from bilinear interpolation, linear on the lower triangle of a cell the
+diagonal cuts (F is continuous and vanishes on α = β).
 
 Memory (Eq. 2-15/2-16).  The state is the alternating sequence of dominant
 extrema ``s = [s0 = lo, M1, m1, M2, m2, …, u]`` whose last entry is the current
@@ -23,7 +24,7 @@ branch the history selects — a decreasing y_d moves β along the line of the
 last α (Eq. 4-4), an increasing y_d moves α along the diagonal (Eq. 4-6), and
 the history contribution is the running sum below the wiped part (Eq. 4-7/4-8).
 Because the trial output is monotone in the input for a fixed memory (and
-piecewise linear: bilinear Everett cells), that is solved as a 1-D root of
+piecewise linear: bilinear or triangular Everett cells), that is solved as a 1-D root of
 ``trial_output``: Newton steps on its exact slope (``trial_output_slope``) inside a
 bracket that shrinks with every step, bisecting where a step would leave it (a
 kink or a flat piece); :func:`inverse`.
@@ -64,29 +65,32 @@ def _cell(table, lo, du, a, b):
 
 
 @njit(cache=True, inline="always")
-def everett(table, lo, du, a, b):
-    """Bilinear Everett function F(a, b) on the grid (0 when a ≤ b)."""
-    if a <= b:
-        return 0.0
-    i, j, fx, fy = _cell(table, lo, du, a, b)
-    return ((table[i, j] * (1.0 - fx) + table[i + 1, j] * fx) * (1.0 - fy)
-            + (table[i, j + 1] * (1.0 - fx) + table[i + 1, j + 1] * fx) * fy)
-
-
-@njit(cache=True, inline="always")
 def everett_grad(table, lo, du, a, b):
-    """(F, ∂F/∂α, ∂F/∂β) of the bilinear Everett function at (a, b); zeros when a ≤ b."""
+    """(F, ∂F/∂α, ∂F/∂β) of the Everett function at (a, b); zeros when a ≤ b.
+
+    Bilinear in a cell below the diagonal; in a cell the diagonal cuts (same α and β
+    cell) linear on its lower triangle (nodes (i, i), (i+1, i), (i+1, i+1)), so that
+    F → 0 as α → β: a vanishing minor loop changes the output by a vanishing amount
+    (docs/model.md §3.2).  Bilinear there would leave F(β⁺, β) = F(u_{i+1}, u_i)·f·(1 − f)."""
     if a <= b:
         return 0.0, 0.0, 0.0
     i, j, fx, fy = _cell(table, lo, du, a, b)
     t00 = table[i, j]
     t10 = table[i + 1, j]
-    t01 = table[i, j + 1]
     t11 = table[i + 1, j + 1]
+    if i == j:  # fx > fy: the lower triangle
+        return t00 + (t10 - t00) * fx + (t11 - t10) * fy, (t10 - t00) / du, (t11 - t10) / du
+    t01 = table[i, j + 1]
     f = (t00 * (1.0 - fx) + t10 * fx) * (1.0 - fy) + (t01 * (1.0 - fx) + t11 * fx) * fy
     da = ((t10 - t00) * (1.0 - fy) + (t11 - t01) * fy) / du
     db = ((t01 - t00) * (1.0 - fx) + (t11 - t10) * fx) / du
     return f, da, db
+
+
+@njit(cache=True, inline="always")
+def everett(table, lo, du, a, b):
+    """Everett function F(a, b) on the grid (0 when a ≤ b; interpolation: :func:`everett_grad`)."""
+    return everett_grad(table, lo, du, a, b)[0]
 
 
 @njit(cache=True, inline="always")
