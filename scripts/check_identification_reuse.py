@@ -8,10 +8,14 @@ plant should not depend on N.  This script identifies the bundle at two wire cou
 uses: the Everett table, the warm local models (K, τ, Td per operating point), the
 heat-up fit and the a-PID gains.  With ``--grip`` it also runs the study's 15/18/45
 finger's fast grip cycles once with its three shipped per-wire-count models and once
-with the single 45-wire model for all three bundles (what the explorer does).
+with the single 45-wire model for all three bundles (what the explorer does).  With
+``--reuse-cost`` it runs the same finger's grip cycles under its own per-wire-count models
+and under the first wire count's identification reused for all three bundles, and reports
+what that costs the 45-wire DIP and the 15-wire MCP: formation time, joint RMSE per phase,
+the bundle's hottest wire in the hold (docs/model.md §15.3).
 
     python scripts/check_identification_reuse.py [--wires 8,45] [--cooling none|heat_sink|forced_air@0.3m/s]
-                                                  [--grip] [--json PATH]
+                                                  [--grip] [--reuse-cost] [--pace medium] [--json PATH]
 """
 from __future__ import annotations
 
@@ -76,12 +80,68 @@ def grip_comparison() -> list[dict]:
     return rows
 
 
+def _cycle_figures(tr, cyc, posture: str, pace: str) -> dict:
+    """Formation time, joint RMSE per phase and each bundle's hottest wire in the hold of one grip cycle."""
+    from sma_mujoco import finger
+    from sma_mujoco.studies import rollout
+
+    s = rollout.summarize(tr, cyc, posture, pace, "apid")
+    b = cyc.boundaries_s
+    hold = (tr.t >= b[2]) & (tr.t < b[3])
+    hot = np.max(tr.temp_c[hold], axis=0)
+    out = {"formation_time_s": s["formation_time_s"], "release_lag_s": s["release_lag_s"]}
+    for j, joint in enumerate(finger.JOINTS):
+        out[joint] = {"rmse_form_deg": s["rmse_form_deg"][joint], "rmse_hold_deg": s["rmse_hold_deg"][joint],
+                      "rmse_release_deg": s["rmse_release_deg"][joint], "hold_temp_c": float(hot[j])}
+    return out
+
+
+def reuse_cost(reused, pace: str = "medium", postures=None, own=None) -> dict:
+    """The study's 15/18/45 finger's grip cycles under its own per-wire-count models (``own``,
+    MCP/PIP/DIP; default the shipped ones) and under ``reused`` (one identification, e.g. of
+    8 wires) for all three bundles.
+
+    Returns the per-posture figures of both runs and, per figure, the largest difference
+    (reused − own) over the postures: ``formation_time_s`` [s], ``<joint>.rmse_<phase>_deg``
+    [deg] and ``<joint>.hold_temp_c`` [K] for the MCP (15 wires) and the DIP (45 wires)."""
+    from sma_mujoco import finger
+    from sma_mujoco.control import artifacts
+    from sma_mujoco.finger import trajectories
+    from sma_mujoco.studies import rollout
+
+    params = finger.FingerParams()
+    own = own or artifacts.load_bundle_identifications(params)
+    rows, worst = [], {}
+    for p in postures or trajectories.posture_names():
+        r = {"posture": p}
+        for label, identifications in (("own", own), ("reused", [reused] * 3)):
+            tr, cyc = rollout.run_episode(p, pace, "apid", params=params, identifications=identifications)
+            r[label] = _cycle_figures(tr, cyc, p, pace)
+        rows.append(r)
+        keys = [("formation_time_s",)] + [(j, k) for j in ("mcp", "dip")
+                                           for k in ("rmse_form_deg", "rmse_hold_deg", "rmse_release_deg", "hold_temp_c")]
+        for key in keys:
+            a, b = r["own"], r["reused"]
+            for k in key:
+                a, b = a[k], b[k]
+            name = ".".join(key)
+            d = b - a if math.isfinite(a) and math.isfinite(b) else (0.0 if a == b else math.inf)
+            if name not in worst or abs(d) > abs(worst[name]):
+                worst[name] = d
+    return {"pace": pace, "wires": [int(params.wires[j]) for j in finger.JOINTS],
+            "reused_wires": int(reused.plant["wires"]), "cycles": rows, "largest_difference": worst}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--wires", default="8,45", help="two wire counts (default 8,45)")
     ap.add_argument("--cooling", default="none", help="cooling label: none, heat_sink, forced_air@0.3m/s")
     ap.add_argument("--levels", type=int, default=21, help="FOD levels (default 21)")
     ap.add_argument("--grip", action="store_true", help="also compare the 15/18/45 finger's fast grip cycles")
+    ap.add_argument("--reuse-cost", action="store_true",
+                    help="also run the 15/18/45 finger's grip cycles under its own models and under the first "
+                         "wire count's identification for all three bundles")
+    ap.add_argument("--pace", default="medium", choices=("slow", "medium", "fast"), help="pace of --reuse-cost")
     ap.add_argument("--json", metavar="PATH", help="write the comparison as JSON")
     args = ap.parse_args(argv)
     n1, n2 = (int(x) for x in args.wires.split(","))
@@ -98,6 +158,12 @@ def main(argv=None) -> int:
             fmt = lambda v: "never" if not math.isfinite(v) else f"{v:.2f}"  # noqa: E731
             print(f"  {r['posture']:<13} formation {fmt(s['formation_time_s'])} / {fmt(o['formation_time_s'])} s, "
                   f"release {fmt(s['release_lag_s'])} / {fmt(o['release_lag_s'])} s (shipped / one model)")
+    if args.reuse_cost:
+        result["reuse_cost"] = reuse_cost(a, args.pace)
+        print(f"  {args.pace} grip cycles of the 15/18/45 finger, own models vs the {n1}-wire one "
+              "(largest difference over the postures, reused - own):")
+        for k, v in result["reuse_cost"]["largest_difference"].items():
+            print(f"    {k}: {v:+.3f}")
     if args.json:
         from sma_mujoco.io import write_json_atomic
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import sqlite3
@@ -192,17 +193,46 @@ def test_300um_local_grids_sit_on_its_transformation_band():
     assert len(grids["local_cooling_ma"]) == len(identify.LOCAL_COOLING_MA)
 
 
-@pytest.mark.slow
-def test_identification_does_not_depend_on_the_wire_count():
-    """docs/model.md §15.3: 8 vs 45 wires on bundle_rig give the same controller model."""
+def _reuse_script():
     sys.path.insert(0, str(ROOT / "scripts"))
     import check_identification_reuse as chk
 
-    a, b = chk._identify(8, "none", 21), chk._identify(45, "none", 21)
-    c = chk.compare(a, b)
+    return chk
+
+
+@pytest.fixture(scope="module")
+def identified_8_and_45():
+    """The bundle identified on bundle_rig at 8 and at 45 wires (natural cooling, 21 levels)."""
+    chk = _reuse_script()
+    return chk._identify(8, "none", 21), chk._identify(45, "none", 21)
+
+
+@pytest.mark.slow
+def test_identification_does_not_depend_on_the_wire_count(identified_8_and_45):
+    """docs/model.md §15.3: 8 vs 45 wires on bundle_rig give the same controller model."""
+    a, b = identified_8_and_45
+    c = _reuse_script().compare(a, b)
     assert c["everett_max_abs_diff_pct"] < 0.005
     assert c["local_K_max_rel_diff"] < 0.01 and c["local_tau_s_max_rel_diff"] < 0.01
     assert c["heatup_tau_s"][2] < 0.01 and c["heatup_onset_current_a"][2] < 0.01
+
+
+@pytest.mark.slow
+def test_reusing_the_8_wire_identification_costs_the_finger_almost_nothing(identified_8_and_45):
+    """docs/model.md §15.3: the 15/18/45 finger's fast grip cycles under the 8-wire identification
+    for all three bundles vs its own 15/18/45-wire ones: the same formation times, joint RMSE
+    within 0.05° (form, hold) and 0.5° (release), the hold's hottest wire within 0.5 K, for the
+    15-wire MCP and the 45-wire DIP (measured: 0 s, 0.013°, 0.014°, 0.24°, 0.10 K)."""
+    cost = _reuse_script().reuse_cost(identified_8_and_45[0], "fast")
+    assert cost["wires"] == [15, 18, 45] and cost["reused_wires"] == 8
+    for r in cost["cycles"]:
+        assert math.isfinite(r["own"]["formation_time_s"]), r["posture"]   # every posture forms
+    w = cost["largest_difference"]
+    assert abs(w["formation_time_s"]) <= 0.02 + 1e-9   # two control steps
+    for joint in ("mcp", "dip"):
+        assert abs(w[f"{joint}.rmse_form_deg"]) < 0.05 and abs(w[f"{joint}.rmse_hold_deg"]) < 0.05, joint
+        assert abs(w[f"{joint}.rmse_release_deg"]) < 0.5, joint
+        assert abs(w[f"{joint}.hold_temp_c"]) < 0.5, joint
 
 
 # ----------------------------------------------------------------------------- constraints and front
