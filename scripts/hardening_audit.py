@@ -1,6 +1,7 @@
 """Audit of the CLI's behaviour on bad input and on signals : the same table, before and after a change.
 
-    python scripts/hardening_audit.py [--root CHECKOUT] [--json OUT.json] [--only inputs|signals]
+    python scripts/hardening_audit.py [--root CHECKOUT] [--json OUT.json] [--only inputs|signals|explorer]
+                                      [--match TEXT]
 
 Every entry of :data:`BAD_INPUTS` runs ``python -m sma_mujoco.cli ARGS`` in a fresh
 scratch directory (with the files it needs made there) and is classified:
@@ -12,7 +13,14 @@ scratch directory (with the files it needs made there) and is classified:
 * ``hang``      still running at the entry's time limit (killed).
 
 ``left`` lists the files the run left in the scratch directory (beyond the ones made
-for it); the shipped package data is hashed before and after every entry.
+for it) and any it wrote beside it (``../NAME``: a path that escaped); the shipped
+directories (``models/``, ``tasks/``, ``sma_mujoco/``) are hashed before and after every
+entry, and what an entry wrote there is reported (``package_changed``) and removed.
+Each name starts with its group (``duration:``, ``shipped-dir:``, ``checked-late:``,
+``unlocated:``, ``silent:`` …); the summary counts every verdict per group too.
+
+``--only explorer`` starts two explorers together on one fresh ``--out`` (twice) and
+stops one with SIGTERM and with a double Ctrl-C.
 
 The signal scenarios start a command, wait until it has made progress, send SIGINT to
 its process group (as a terminal's Ctrl-C does: once, or twice 1 s apart), or SIGTERM /
@@ -25,6 +33,7 @@ an uninterrupted run.  Nothing here asserts a time.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import json
 import os
@@ -64,6 +73,24 @@ seeds = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
 "controller.kind" = ["apid", "pid", "ip"]
 """
 NOT_TOML = "[sweep\n"
+# the smallest explorer study: 2 trials of one posture, short cycles
+TINY_EXPLORE = """[study]
+trials = 2
+startup_trials = 1
+top = 0
+[design]
+wires = { mcp = [15, 16], pip = [18, 19], dip = [45, 46] }
+gear_step = 0.05
+bundle_length_mm = [66]
+diameter_um = [150]
+cooling = ["none"]
+[evaluation]
+postures = ["cylindrical"]
+tipforce_postures = ["cylindrical"]
+settle_s = 0.2
+hold_s = 0.2
+release_tail_s = 1.0
+"""
 
 
 def _artifact(mutate) -> str:
@@ -87,6 +114,27 @@ def _setup_files(root: Path) -> dict[str, "str | bytes | None"]:
         "noeverett.json": _artifact(lambda d: d.pop("everett")),
         "nogains.json": _artifact(lambda d: d.__setitem__("gains", [])),
         "badmat.toml": "[material]\nbase = '150um'\ndiameter_m = -1\n",
+        # the reliability cases (grouped as in BAD_INPUTS): durations whose trace would not fit
+        "longhold.toml": TINY_SWEEP.replace("hold_s = 0.2", "hold_s = 1e7"),
+        "longsettle.toml": TINY_SWEEP.replace("settle_s = 0.2", "settle_s = 1e7"),
+        "explore_settle.toml": TINY_EXPLORE.replace("settle_s = 0.2", "settle_s = 1e7"),
+        # a material name that is a path
+        "escape.toml": "[material]\nbase = '150um'\nname = '../../../../../ESCAPED'\n",
+        "slash.toml": "[material]\nbase = '150um'\nname = 'a/b'\n",
+        # unlocated errors
+        "badbase.toml": "[material]\nbase = '999um'\n",
+        "binary.toml": bytes(range(256)) * 4,
+        "bigcurrent.toml": "[material]\nbase = '150um'\nmax_current_a = 1e300\n",
+        # accepted silently
+        "negtau.json": _artifact(lambda d: d["heatup"].__setitem__("tau_s", -1.5)),
+        "rate.toml": TINY_SWEEP.replace('kind = "ip"', 'kind = "ip", options = { rate_hz = 1e9 }'),
+        "wires60.toml": TINY_SWEEP + "design = { wires = 60 }\n",
+        "gearneg.toml": TINY_SWEEP + "design = { gear = -1.4 }\n",
+        "mat999.toml": TINY_SWEEP + 'design = { material = "999um" }\n',
+        "hot.toml": TINY_SWEEP + "disturbance = { ambient_c = 1000.0 }\n",
+        "bigseed.toml": TINY_SWEEP.replace("seeds = [0, 1, 2]", "seeds = [4294967296]"),
+        "explore_tiny.toml": TINY_EXPLORE,
+        "explore_gearstep.toml": TINY_EXPLORE.replace("gear_step = 0.05", "gear_step = 100"),
     }
     real = root / "real.rrd"
     if real.exists():
@@ -189,6 +237,101 @@ BAD_INPUTS: list[tuple[str, list[str], list[str], float]] = [
      ["missing.toml"], 60),
     ("identify --material with a bad value", ["identify", "--material", "badmat.toml", "--out", "m.json"],
      ["badmat.toml", "diameter_m"], 60),
+    # ---- the reliability cases, each name starting with its group; {root} is the audited checkout
+    # duration: no upper bound on simulated durations (the trace must fit before anything runs)
+    ("duration: sweep hold_s = 1e7", ["sweep", "longhold.toml", "--out", "o", "--workers", "1"], ["longhold.toml", "hold_s"],
+     120),
+    ("duration: sweep settle_s = 1e7", ["sweep", "longsettle.toml", "--out", "o", "--workers", "1"],
+     ["longsettle.toml", "settle_s"], 120),
+    ("duration: explore settle_s = 1e7", ["explore", "explore_settle.toml", "--out", "o", "--no-progress"],
+     ["explore_settle.toml", "settle_s"], 120),
+    # name-path: a material's name becomes a path
+    ("name-path: identify material name '../../..'", ["identify", "--material", "escape.toml", "--levels", "2"],
+     ["escape.toml", "name"], 300),
+    ("name-path: identify material name 'a/b'", ["identify", "--material", "slash.toml", "--levels", "2"],
+     ["slash.toml", "name"], 300),
+    # shipped-dir: writes into the shipped directories
+    ("shipped-dir: identify --out models/", ["identify", "--levels", "2", "--out", "{root}/models/evil.json"], ["models"], 300),
+    ("shipped-dir: identify --out tasks/", ["identify", "--levels", "2", "--out", "{root}/tasks/evil.json"], ["tasks"], 300),
+    ("shipped-dir: identify --out sma_mujoco/data/", ["identify", "--levels", "2", "--out", "{root}/sma_mujoco/data/evil.json"],
+     ["sma_mujoco"], 300),
+    ("shipped-dir: sweep --out sma_mujoco/data/x", ["sweep", "tiny.toml", "--workers", "1", "--out", "{root}/sma_mujoco/data/x"],
+     ["sma_mujoco"], 120),
+    ("shipped-dir: sweep --out models/x", ["sweep", "tiny.toml", "--workers", "1", "--out", "{root}/models/x"], ["models"], 120),
+    ("shipped-dir: explore --out sma_mujoco/data/x", ["explore", "explore_tiny.toml", "--no-progress", "--out",
+                                             "{root}/sma_mujoco/data/x"], ["sma_mujoco"], 300),
+    ("shipped-dir: rollout --json tasks/r.json", ["rollout", "--posture", "tip_palmar", "--pace", "fast", "--no-limits",
+                                         "--json", "{root}/tasks/r.json"], ["tasks"], 180),
+    ("shipped-dir: characterize --plots models/p", ["characterize", "--plots", "{root}/models/p"], ["models"], 120),
+    # storage: storages that workers cannot share
+    ("storage: explore --storage :memory: --workers 2", ["explore", "explore_tiny.toml", "--no-progress", "--out", "o",
+                                                   "--workers", "2", "--storage", "sqlite:///:memory:"],
+     ["storage"], 300),
+    # checked-late: output paths checked after the work, empty paths
+    ("checked-late: limits --json DIR", ["limits", "--json", "adir"], ["adir"], 180),
+    ("checked-late: limits --json ''", ["limits", "--json", ""], ["--json"], 180),
+    ("checked-late: explore --json DIR", ["explore", "explore_tiny.toml", "--no-progress", "--out", "o", "--json", "adir"],
+     ["adir"], 300),
+    ("checked-late: demo --out ''", ["demo", "--out", ""], ["--out"], 90),
+    ("checked-late: rollout --json ''", ["rollout", "--posture", "tip_palmar", "--pace", "fast", "--no-limits", "--json", ""],
+     ["--json"], 180),
+    ("checked-late: rollout --plots ''", ["rollout", "--posture", "tip_palmar", "--pace", "fast", "--no-limits", "--plots", ""],
+     ["--plots"], 180),
+    ("checked-late: rollout --rrd ''", ["rollout", "--posture", "tip_palmar", "--pace", "fast", "--no-limits", "--rrd", ""],
+     ["--rrd"], 180),
+    ("checked-late: identify --out ''", ["identify", "--levels", "2", "--out", ""], ["--out"], 300),
+    ("checked-late: sweep --out ''", ["sweep", "tiny.toml", "--workers", "1", "--out", ""], ["--out"], 120),
+    ("checked-late: explore --out ''", ["explore", "explore_tiny.toml", "--no-progress", "--out", ""], ["--out"], 300),
+    ("checked-late: characterize --json ''", ["characterize", "--json", ""], ["--json"], 120),
+    ("checked-late: characterize --plots ''", ["characterize", "--plots", ""], ["--plots"], 120),
+    ("checked-late: size --json ''", ["size", "--json", ""], ["--json"], 120),
+    ("checked-late: tipforce --json ''", ["tipforce", "--postures", "tip_palmar", "--json", ""], ["--json"], 120),
+    ("checked-late: bench --json ''", ["bench", "--json", "", "--repeats", "1", "--batch", "0"], ["--json"], 120),
+    ("checked-late: control-experiments --json ''", ["control-experiments", "--only", "CV1", "--json", ""], ["--json"], 120),
+    ("checked-late: control-experiments --plots ''", ["control-experiments", "--only", "CV1", "--plots", ""], ["--plots"], 120),
+    # unlocated: unclear or unlocated errors
+    ("unlocated: rollout --seed -1", ["rollout", "--posture", "tip_palmar", "--pace", "fast", "--seed", "-1"], ["--seed"], 120),
+    ("unlocated: rollout --seed 4294967296", ["rollout", "--posture", "tip_palmar", "--pace", "fast", "--seed",
+                                       "4294967296"], ["--seed"], 120),
+    ("unlocated: explore --seed 4294967296", ["explore", "explore_tiny.toml", "--no-progress", "--out", "o", "--seed",
+                                       "4294967296"], ["--seed"], 300),
+    ("unlocated: sweep seeds = [4294967296]", ["sweep", "bigseed.toml", "--out", "o", "--workers", "1"],
+     ["bigseed.toml", "seeds"], 120),
+    ("unlocated: identify --material bad base", ["identify", "--material", "badbase.toml", "--out", "m.json"],
+     ["badbase.toml", "base"], 60),
+    ("unlocated: identify --material binary TOML", ["identify", "--material", "binary.toml", "--out", "m.json"],
+     ["binary.toml"], 60),
+    ("unlocated: identify --material max_current_a = 1e300", ["identify", "--material", "bigcurrent.toml", "--levels", "2",
+                                                       "--out", "m.json"], ["bigcurrent.toml", "max_current_a"], 300),
+    ("unlocated: tipforce --wires '\u00b2,18,45'", ["tipforce", "--wires", "\u00b2,18,45"], ["--wires"], 60),
+    # silent: accepted silently
+    ("silent: control-experiments --model with negative tau_s", ["control-experiments", "--model", "negtau.json",
+                                                             "--only", "CV1"], ["negtau.json", "tau_s"], 120),
+    ("silent: rollout --noise 200", ["rollout", "--posture", "tip_palmar", "--pace", "fast", "--noise", "200"],
+     ["--noise"], 120),
+    ("silent: rollout --noise 1e300", ["rollout", "--posture", "tip_palmar", "--pace", "fast", "--noise", "1e300"],
+     ["--noise"], 120),
+    ("silent: rollout --init-noise-deg 1e6", ["rollout", "--posture", "tip_palmar", "--pace", "fast",
+                                           "--init-noise-deg", "1e6"], ["--init-noise-deg"], 120),
+    ("silent: explore gear_step = 100", ["explore", "explore_gearstep.toml", "--no-progress", "--out", "o"],
+     ["gear_step"], 300),
+    ("silent: sweep rate_hz = 1e9", ["sweep", "rate.toml", "--out", "o", "--workers", "1"], ["rate.toml", "rate_hz"], 120),
+    ("silent: sweep wires = 60", ["sweep", "wires60.toml", "--out", "o", "--workers", "1"], ["wires60.toml", "wires"],
+     120),
+    ("silent: sweep gear = -1.4", ["sweep", "gearneg.toml", "--out", "o", "--workers", "1"], ["gearneg.toml", "gear"],
+     120),
+    ("silent: sweep material = '999um'", ["sweep", "mat999.toml", "--out", "o", "--workers", "1"],
+     ["mat999.toml", "material"], 120),
+    ("silent: sweep ambient_c = 1000", ["sweep", "hot.toml", "--out", "o", "--workers", "1"], ["hot.toml", "ambient_c"],
+     120),
+    ("silent: rollout --posture twice", ["rollout", "--posture", "tip_palmar,tip_palmar", "--pace", "fast"],
+     ["--posture", "tip_palmar"], 120),
+    ("silent: rollout --pace twice", ["rollout", "--posture", "tip_palmar", "--pace", "fast,fast"], ["--pace", "fast"],
+     120),
+    ("silent: tipforce --postures twice", ["tipforce", "--postures", "tip_palmar,tip_palmar"],
+     ["--postures", "tip_palmar"], 120),
+    ("silent: tipforce --wires twice", ["tipforce", "--postures", "tip_palmar", "--wires", "20,20,45", "--wires",
+                                     "20,20,45"], ["--wires", "20,20,45"], 120),
     # top level
     ("unknown command", ["fly"], ["fly"], 30),
 ]
@@ -198,12 +341,40 @@ def _tree(d: Path) -> set[str]:
     return {str(p.relative_to(d)) for p in d.rglob("*")}
 
 
+#: The shipped directories of a checkout: nothing a command is given may be written there.
+SHIPPED_DIRS = ("models", "tasks", "sma_mujoco")
+
+
+def _shipped_files(root: Path) -> dict[str, str]:
+    """Every file under the shipped directories (caches left out) → a hash of its content."""
+    out = {}
+    for top in SHIPPED_DIRS:
+        for p in (root / top).rglob("*"):
+            if "__pycache__" in p.parts or not p.is_file() or p.suffix in (".pyc", ".nbi", ".nbc"):
+                continue
+            out[str(p.relative_to(root))] = hashlib.sha256(p.read_bytes()).hexdigest()
+    return out
+
+
 def _package_hash(root: Path) -> str:
-    h = hashlib.sha256()
-    for p in sorted((root / "sma_mujoco" / "data").iterdir()):
-        if p.is_file():
-            h.update(p.name.encode() + p.read_bytes())
-    return h.hexdigest()
+    return hashlib.sha256(json.dumps(sorted(_shipped_files(root).items())).encode()).hexdigest()
+
+
+def _restore_shipped(root: Path, before: dict[str, str]) -> list[str]:
+    """Remove what a case wrote into the shipped directories (new files, and directories it made);
+    returns what changed.  A changed shipped file is reported, not repaired."""
+    after = _shipped_files(root)
+    changed = sorted(k for k in after if before.get(k) != after[k])
+    for k in changed:
+        if k not in before:
+            (root / k).unlink()
+    for top in SHIPPED_DIRS:
+        for d in sorted((root / top).rglob("*"), key=lambda q: -len(q.parts)):
+            if d.is_dir() and "__pycache__" not in d.parts and not any(d.iterdir()):
+                if not any(str(d.relative_to(root)) == k or k.startswith(str(d.relative_to(root)) + "/")
+                           for k in before):
+                    d.rmdir()
+    return changed
 
 
 def classify(rc: int | None, err: str, culprit: list[str]) -> str:
@@ -234,6 +405,7 @@ def run_bad_inputs(root: Path, py: list[str], only: str | None = None) -> list[d
     for name, argv, culprit, limit in BAD_INPUTS:
         if only and only not in name:
             continue
+        argv = [a.replace("{root}", str(root)) for a in argv]
         d = scratch_root / f"case{len(out):02d}"
         d.mkdir()
         for fname, content in files.items():
@@ -242,7 +414,7 @@ def run_bad_inputs(root: Path, py: list[str], only: str | None = None) -> list[d
                 p.mkdir()
             else:
                 p.write_bytes(content if isinstance(content, bytes) else content.encode())
-        before, pkg = _tree(d), _package_hash(root)
+        before, outside, shipped = _tree(d), set(os.listdir(scratch_root)), _shipped_files(root)
         t0 = time.monotonic()
         proc = subprocess.Popen(py + ["-m", "sma_mujoco.cli", *argv], cwd=d, env=env, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True, start_new_session=True)
@@ -255,15 +427,23 @@ def run_bad_inputs(root: Path, py: list[str], only: str | None = None) -> list[d
             rc = None
         wall = time.monotonic() - t0
         left = sorted(_tree(d) - before)
+        # a write that escaped the case's directory (a name that became a path)
+        escaped = sorted(set(os.listdir(scratch_root)) - outside - {d.name})
+        for x in escaped:
+            p = scratch_root / x
+            shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink()
+        shipped_changed = _restore_shipped(root, shipped)
         verdict = classify(rc, e, culprit)
-        row = {"name": name, "argv": argv, "verdict": verdict, "rc": rc, "wall_s": round(wall, 1),
+        row = {"name": name, "group": name.split(":", 1)[0] if ":" in name else "", "argv": argv,
+               "verdict": verdict, "rc": rc, "wall_s": round(wall, 1),
                "stderr_lines": len([x for x in e.splitlines() if x.strip()]),
                "first_line": next((x for x in e.splitlines() if x.strip()), "")[:300],
                "last_line": next((x for x in reversed(e.splitlines()) if x.strip()), "")[:300],
-               "left": left, "package_changed": _package_hash(root) != pkg}
+               "left": left + [f"../{x}" for x in escaped], "package_changed": bool(shipped_changed),
+               "shipped_changed": shipped_changed}
         out.append(row)
-        print(f"{verdict:<9} rc={rc!s:<4} {wall:6.1f} s  left={len(left)}  {name}: {row['last_line'][:140]}",
-              flush=True)
+        print(f"{verdict:<9} rc={rc!s:<4} {wall:6.1f} s  left={len(row['left'])}  {name}: {row['last_line'][:140]}"
+              + (f"  SHIPPED CHANGED {shipped_changed}" if shipped_changed else ""), flush=True)
         shutil.rmtree(d, ignore_errors=True)
     shutil.rmtree(scratch_root, ignore_errors=True)
     return out
@@ -454,11 +634,73 @@ def _run_commands(root, py, scratch, report, only) -> dict:
     return report
 
 
+# ----------------------------------------------------------------------------- the explorer's races and stops
+def _explore_trials(out: Path) -> dict:
+    """Trial states in OUT/study.db (read with sqlite3: the audit needs no optuna of its own)."""
+    import sqlite3
+
+    db = out / "study.db"
+    if not db.exists():
+        return {}
+    with contextlib.closing(sqlite3.connect(db)) as con:
+        try:
+            return dict(con.execute("SELECT state, COUNT(*) FROM trials GROUP BY state").fetchall())
+        except sqlite3.Error as exc:
+            return {"error": str(exc)}
+
+
+def run_explorer(root: Path, py: list[str], tries: int = 2) -> dict:
+    """Two explorers started together on one fresh --out (each must end 0; the study must have
+    exactly its budget of completed trials and no FAIL), and SIGTERM / a double Ctrl-C to one
+    (the exit status must be 143 / 130, no traceback, no orphans)."""
+    scratch = Path(tempfile.mkdtemp(prefix="audit-explore-"))
+    (scratch / "e.toml").write_text(TINY_EXPLORE)
+    env = _env(root)
+    report: dict = {"concurrent": [], "signals": []}
+    for k in range(tries):
+        out = scratch / f"race{k}"
+        argv = py + ["-m", "sma_mujoco.cli", "explore", "e.toml", "--no-progress", "--out", str(out)]
+        procs = [subprocess.Popen(argv, cwd=scratch, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                  text=True, start_new_session=True) for _ in range(2)]
+        rcs, tails = [], []
+        for pr in procs:
+            try:
+                _, e = pr.communicate(timeout=600)
+            except subprocess.TimeoutExpired:
+                os.killpg(pr.pid, signal.SIGKILL)
+                _, e = pr.communicate()
+            rcs.append(pr.returncode)
+            tails.append(e.strip().splitlines()[-1:] if e.strip() else [])
+        r = {"try": k, "rcs": rcs, "trials": _explore_trials(out), "tracebacks": sum("Traceback" in str(t) for t in tails),
+             "last_lines": tails}
+        report["concurrent"].append(r)
+        print(f"explore concurrent #{k}: rc={rcs} trials={r['trials']} {tails}", flush=True)
+    for how in ("SIGTERM", "SIGINTx2"):
+        d = scratch / f"sig-{how}"
+        d.mkdir()
+        (d / "e.toml").write_text(TINY_EXPLORE.replace("trials = 2", "trials = 6"))
+        r = signal_scenario(root, py, ["explore", "e.toml", "--no-progress", "--out", "o"], d,
+                            lambda err: "trial" in err.lower(), how, limit=300)
+        r["trials"] = _explore_trials(d / "o")
+        report["signals"].append(r)
+        print(f"explore {how}: rc={r.get('rc')} traceback={r.get('traceback')} orphans={r.get('orphans')} "
+              f"trials={r['trials']} | {r.get('stderr_tail', '')[-160:]!r}", flush=True)
+    shutil.rmtree(scratch, ignore_errors=True)
+    return report
+
+
 def summarize_inputs(rows: list[dict]) -> dict:
-    counts = {k: sum(r["verdict"] == k for r in rows) for k in ("clear", "unclear", "traceback", "silent", "hang")}
-    counts["tried"] = len(rows)
-    counts["left_files"] = sum(bool(r["left"]) for r in rows)
-    counts["package_changed"] = sum(r["package_changed"] for r in rows)
+    def counts_of(rs):
+        c = {k: sum(r["verdict"] == k for r in rs) for k in ("clear", "unclear", "traceback", "silent", "hang")}
+        c["tried"] = len(rs)
+        c["left_files"] = sum(bool(r["left"]) for r in rs)
+        c["package_changed"] = sum(r["package_changed"] for r in rs)
+        return c
+
+    counts = counts_of(rows)
+    groups = sorted({r.get("group", "") for r in rows} - {""})
+    if groups:
+        counts["groups"] = {g: counts_of([r for r in rows if r.get("group") == g]) for g in groups}
     return counts
 
 
@@ -467,7 +709,7 @@ def main(argv=None) -> int:
     ap.add_argument("--root", default=str(ROOT), help="checkout to audit (default: this one)")
     ap.add_argument("--python", default=sys.executable)
     ap.add_argument("--json", metavar="PATH")
-    ap.add_argument("--only", choices=("inputs", "signals"))
+    ap.add_argument("--only", choices=("inputs", "signals", "explorer"))
     ap.add_argument("--match", help="only the bad inputs whose name contains this")
     ap.add_argument("--commands", help="only these signal scenarios of single commands (rollout,identify,...)")
     args = ap.parse_args(argv)
@@ -483,6 +725,8 @@ def main(argv=None) -> int:
     if args.only in (None, "signals"):
         report["identify_default_output"] = identify_default_output(root, py)
         report["signals"] = run_signals(root, py, args.commands)
+    if args.only in (None, "explorer"):
+        report["explorer"] = run_explorer(root, py)
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
     return 0
