@@ -130,9 +130,17 @@ def int_range(lo: int, hi: int):
     return parse
 
 
+def seed_arg(text: str) -> int:
+    """argparse type: a seed, an integer in 0 … ``control.kinds.MAX_SEED`` (numpy's range)."""
+    from sma_mujoco.control.kinds import MAX_SEED
+
+    return int_range(0, MAX_SEED)(text)
+
+
 def name_list(text: str, valid, what: str, option: str) -> list[str]:
     """A comma-separated list of names from ``valid``, or ``all`` (every one, in ``valid``'s order);
-    an empty list or an unknown name is a ``ValueError`` that names ``option``."""
+    an empty list, an unknown name or a name given twice (it would run twice) is a
+    ``ValueError`` that names ``option``."""
     valid = list(valid)
     if text == "all":
         return valid
@@ -142,6 +150,9 @@ def name_list(text: str, valid, what: str, option: str) -> list[str]:
     bad = [v for v in names if v not in valid]
     if bad:
         raise ValueError(f"{option}: unknown {what} {bad}; valid: {valid} or 'all'")
+    twice = sorted({v for v in names if names.count(v) > 1})
+    if twice:
+        raise ValueError(f"{option} {text!r}: {what} {', '.join(map(repr, twice))} given twice; name each once")
     return names
 
 

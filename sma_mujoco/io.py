@@ -1,6 +1,12 @@
 """Output files written atomically (temp file in the same directory + rename), and
 output paths checked before a run starts.
 
+The checks (:func:`check_output_file`, :func:`check_output_dir`) are what every command
+runs on the paths it is given, before any work: an empty path, a directory where a file
+belongs (or the reverse), a path under a file, a place without write permission, and a
+place inside the shipped directories (the package ``sma_mujoco/`` with its data, the MJCF
+``models/`` and the ``tasks/``, :func:`shipped_dirs`) are refused, naming the option.
+
 A reader never sees a half-written file, and an interrupted run leaves the
 previous version intact.  Files get the usual mode (0666 & ~umask), not the
 private mode of ``tempfile.mkstemp``.
@@ -39,6 +45,32 @@ def _nearest_existing(path: Path) -> Path:
     return p
 
 
+def shipped_dirs() -> tuple[Path, ...]:
+    """The directories this package ships (resolved): ``sma_mujoco/`` (and its ``data/``),
+    the MJCF ``models/`` and the ``tasks/`` — wherever they are installed."""
+    from sma_mujoco import resources
+
+    package = Path(__file__).resolve().parent
+    return tuple(dict.fromkeys([package, resources.models_dir().resolve(), resources.tasks_dir().resolve(),
+                                resources.data_dir().resolve()]))
+
+
+def _check_not_shipped(path: Path, what: str) -> None:
+    target = path.resolve()
+    for d in shipped_dirs():
+        if target == d or d in target.parents:
+            raise OutputPathError(f"{what} {path}: inside the shipped directory {d}; outputs never go into the "
+                                  "package, its models or its tasks (choose a path under runs/)")
+
+
+def _text(path, what: str) -> str:
+    """The path as given; an empty one (``--json ''``) is an error, not the current directory."""
+    text = os.fspath(path)
+    if not str(text).strip():
+        raise OutputPathError(f"{what} {str(text)!r}: an empty path")
+    return text
+
+
 def _check_parent(path: Path, what: str) -> None:
     base = _nearest_existing(path.parent if path.parent != Path("") else Path("."))
     if not base.is_dir():
@@ -47,13 +79,17 @@ def _check_parent(path: Path, what: str) -> None:
         raise OutputPathError(f"{what} {path}: no permission to write in {base}")
 
 
-def check_output_file(path: "str | Path | None", what: str = "output") -> Path | None:
-    """Raise :class:`OutputPathError` unless ``path`` can be written as a file; creates nothing."""
+def check_output_file(path: "str | Path | None", what: str = "output", *, shipped_ok: bool = False) -> Path | None:
+    """Raise :class:`OutputPathError` unless ``path`` can be written as a file; creates nothing.
+    ``shipped_ok``: a place in the shipped directories is allowed (the library's own writer,
+    which the scripts that make the shipped artifacts use; a command's paths never are)."""
     if path is None:
         return None
-    path = Path(path)
-    if str(path) == "" or path.name in ("", ".", ".."):
+    path = Path(_text(path, what))
+    if path.name in ("", ".", ".."):
         raise OutputPathError(f"{what} {str(path)!r}: not a file name")
+    if not shipped_ok:
+        _check_not_shipped(path, what)
     if path.is_dir():
         raise OutputPathError(f"{what} {path}: is a directory, not a file")
     if path.exists() and not os.access(path, os.W_OK):
@@ -66,9 +102,8 @@ def check_output_dir(path: "str | Path | None", what: str = "output directory") 
     """Raise :class:`OutputPathError` unless ``path`` is, or can be made, a writable directory."""
     if path is None:
         return None
-    path = Path(path)
-    if str(path) == "":
-        raise OutputPathError(f"{what} '': not a directory name")
+    path = Path(_text(path, what))
+    _check_not_shipped(path, what)
     if path.exists():
         if not path.is_dir():
             raise OutputPathError(f"{what} {path}: is a file, not a directory")
@@ -157,7 +192,8 @@ def atomic_path(path: "str | Path", suffix: str = "", what: str = "output"):
     the temporary; an error or an interrupt inside the block removes it.  ``what`` names
     the file in the error for a path that cannot be written.
     """
-    path = check_output_file(path, what)  # a directory or a path under a file: said before writing
+    # a directory or a path under a file: said before writing (where it may go is the caller's check)
+    path = check_output_file(path, what, shipped_ok=True)
     tmp = new_temporary(path, suffix or ".part")
     try:
         yield tmp

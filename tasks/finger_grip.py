@@ -58,6 +58,7 @@ from sma_mujoco.bundle import actuator
 from sma_mujoco.finger import kinematics, trajectories
 
 CONTROL_TIMESTEP_S = 0.01      # the study's 100 Hz control rate (docs/model.md §8.2)
+MAX_INIT_NOISE_DEG = 100.0     # the widest joint range (PIP 0..100 deg): beyond it every draw is clipped at a stop
 TRACKING_BOUND_DEG = 2.0       # "within 2° of the posture": the formation-time band (docs/model.md §10.5)
 TRACKING_MARGIN_DEG = 10.0     # reward falls to 0.1 at 2° + 10° off the trajectory
 
@@ -172,8 +173,9 @@ class GripTask(base.Task):
                  energy_weight: float = 0.0, init_noise_deg: float = 0.0, random=None):
         if not 0.0 <= energy_weight <= 1.0:
             raise ValueError(f"energy_weight must be in [0, 1], got {energy_weight!r}")
-        if init_noise_deg < 0:
-            raise ValueError(f"init_noise_deg must be ≥ 0, got {init_noise_deg!r}")
+        if not 0 <= init_noise_deg <= MAX_INIT_NOISE_DEG:
+            raise ValueError(f"init_noise_deg must be in [0, {MAX_INIT_NOISE_DEG:g}] deg (the widest joint range), "
+                             f"got {init_noise_deg!r}")
         self.cycle = trajectories.GripCycle(posture, pace, settle_s=settle_s, hold_s=hold_s)
         self.params = params
         self.privileged = privileged

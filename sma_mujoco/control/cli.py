@@ -36,19 +36,16 @@ def default_artifact_path(wires: int, material) -> Path:
     return Path("runs") / "controllers" / f"controller_{wires}x{get_material(material).name}.json"
 
 
-def check_artifact_path(out: Path, force: bool) -> None:
-    """Refuse a path inside the installed package, an existing artifact without ``--force``,
-    and anything that cannot be written — before the identification runs."""
+def check_artifact_path(out: "str | Path", force: bool) -> Path:
+    """Refuse a path inside the shipped directories (the package, its models and tasks),
+    an existing artifact without ``--force``, and anything that cannot be written — before
+    the identification runs (``sma_mujoco.io.check_output_file``)."""
     from sma_mujoco.io import check_output_file
 
-    check_output_file(out, "--out")
-    package = Path(__file__).resolve().parents[1]
-    target = out.resolve()
-    if target == package or package in target.parents:
-        raise ValueError(f"--out {out}: inside the sma_mujoco package ({package}); identify never writes "
-                         "there (the shipped models are the package's; choose a path under runs/)")
+    out = check_output_file(out, "--out")
     if out.exists() and not force:
         raise ValueError(f"--out {out}: already exists; add --force to replace it")
+    return out
 
 
 def _warn_hot(report: dict) -> None:
@@ -93,8 +90,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from sma_mujoco.testbed import TemperatureWatch
 
     material = material_arg(args.material)
-    out = Path(args.out) if args.out else default_artifact_path(args.wires, material)
-    check_artifact_path(out, args.force)
+    out = check_artifact_path(args.out if args.out is not None else default_artifact_path(args.wires, material),
+                              args.force)
     interrupts.set_hint("nothing was written")
     t0 = time.perf_counter()
     units = args.levels + len(idf.LOCAL_HEATING_MA) + len(idf.LOCAL_COOLING_MA) + len(idf.DEFAULT_STEP_CURRENTS_MA)

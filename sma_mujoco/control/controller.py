@@ -79,7 +79,7 @@ from sma_mujoco.control.identify import (
     Identification,
     gain_tables,
 )
-from sma_mujoco.control.kinds import KINDS
+from sma_mujoco.control.kinds import KINDS, MAX_SEED
 from sma_mujoco.wire import preisach as _pz
 
 DERIVATIVE_FILTER_N = 10.0
@@ -99,6 +99,11 @@ assert set(_KIND_CODE) == set(KINDS)
 # columns of the per-bundle parameter array
 (_LO, _DU, _OFFSET, _EPS, _IMAX, _ION, _IPRE, _THETAPRE, _TAUTH, _KNEE, _FBMIN, _TABLO0, _TABLO1, _KP, _TI, _TD,
  _NPRM) = range(17)
+
+
+#: Largest sensor noise [strain fraction]: 5 % strain, more than any NiTi wire's whole stroke
+#: (ε_L = 3.68 %, docs/model.md §1.1); a larger one is a unit mistake (percent for a fraction).
+MAX_NOISE_STD = 0.05
 
 
 def _finite(name: str, value, lo: float | None = None, hi: float | None = None, strict: bool = False) -> None:
@@ -139,9 +144,10 @@ class ControllerOptions:
         _finite("rate_hz", self.rate_hz, 0.0, strict=True)
         if self.i_max_a is not None:
             _finite("i_max_a", self.i_max_a, 0.0, strict=True)
-        _finite("noise_std", self.noise_std, 0.0)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise ValueError(f"ControllerOptions.seed must be a non-negative integer, got {self.seed!r}")
+        _finite("noise_std", self.noise_std, 0.0, hi=MAX_NOISE_STD)
+        if (isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer))
+                or not 0 <= self.seed <= MAX_SEED):
+            raise ValueError(f"ControllerOptions.seed must be an integer in 0..{MAX_SEED}, got {self.seed!r}")
         if self.filter_cutoff_hz is not None:
             _finite("filter_cutoff_hz", self.filter_cutoff_hz, 0.0, strict=True)
             if not self.filter_cutoff_hz < self.rate_hz / 2:

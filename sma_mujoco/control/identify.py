@@ -636,6 +636,26 @@ def _check_artifact_keys(d: dict, path: Path) -> None:
     lacks = [c for c in ("kp", "ti_s", "td_s") if not isinstance(pid, dict) or c not in pid]
     if lacks:
         raise ValueError(f"{path}: 'gains.pid' lacks {lacks}")
+    # the values the controller reads: a number of the right sign (a negative time constant
+    # would make the preheat and the gains meaningless, silently)
+    _check_numbers(path, "heatup", h, {"tau_s": "positive", "onset_current_a": "non-negative",
+                                       "preheat_current_a": "non-negative", "knee_current_a": "non-negative"})
+    row_signs = {"current_ma": "non-negative", "kp": "non-negative", "ti_s": "positive", "td_s": "non-negative",
+                 "model_tau_s": "non-negative"}
+    for name, rows in tables.items():
+        for k, row in enumerate(rows):
+            _check_numbers(path, f"{name}[{k}]", row, row_signs)
+    _check_numbers(path, "gains.pid", pid, {"kp": "non-negative", "ti_s": "positive", "td_s": "non-negative"})
+
+
+def _check_numbers(path: Path, where: str, table: dict, signs: dict) -> None:
+    for key, sign in signs.items():
+        if key not in table:
+            continue
+        v = table[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                or v < 0 or (sign == "positive" and v == 0):
+            raise ValueError(f"{path}: '{where}.{key}' must be a {sign} finite number, got {v!r}")
 
 
 # ----------------------------------------------------------------------------- the whole identification

@@ -25,6 +25,7 @@ from dm_control import mujoco as dm_mujoco
 
 from sma_mujoco import resources
 from sma_mujoco.finger.constants import JOINTS, MAX_WIRES_PER_MODULE
+from sma_mujoco.wire.materials import PRESETS
 
 TENDON_Y_M = {"mcp": -0.006, "pip": 0.0, "dip": 0.006}  # tendon planes (finger.xml)
 # Rim sites: radius r + 0.3 mm at psi = -45 deg (finger.xml comments).
@@ -174,6 +175,8 @@ class FingerParams:
             object.__setattr__(self, key, v)
         if self.orientation not in ORIENTATIONS:
             raise ValueError(f"unknown orientation {self.orientation!r}; valid: {sorted(ORIENTATIONS)}")
+        if self.material not in PRESETS:  # the bundles' wire (a preset: its controller models are named by it)
+            raise ValueError(f"material {self.material!r} is not a wire preset; valid: {sorted(PRESETS)}")
         scalar = not isinstance(self.cooling, dict) or "kind" in self.cooling  # one table for every joint
         cooling = {j: self.cooling for j in JOINTS} if scalar else _per_joint(self.cooling, "cooling", cast=lambda v: v)
         for j, c in cooling.items():

@@ -39,7 +39,15 @@ import numpy as np
 from numba import njit
 
 from sma_mujoco.bundle.actuator import BundleReadout, CurrentCheck, Slot
-from sma_mujoco.sim.trace import Layout, Trace
+from sma_mujoco.sim.trace import Layout, Trace, check_fits
+
+
+def input_row_bytes(bundles: int) -> int:
+    """Bytes the loop holds per step beside the trace: the reference and heat rows as contiguous
+    copies (B floats + B bools) and the two lists of row views made before the loop (a pointer
+    and a numpy view object, about 112 bytes, each)."""
+    return bundles * 9 + 2 * (8 + 112)
+
 
 
 # ----------------------------------------------------------------------------- the plant
@@ -172,6 +180,7 @@ def run(plant: Plant, policy, steps: int, *, substeps: int, hold: int = 1, strai
     qadr = [int(m.joint(name).qposadr[0]) for name in plant.joints]
     cadr = [int(m.sensor(name).adr[0]) for name in plant.contacts]
     layout = Layout(nb, len(qadr), len(cadr))
+    check_fits(steps + 1, layout, f"a run of {steps} control steps", extra_row_bytes=input_row_bytes(nb))
     trace = Trace.allocate(steps + 1, layout)
     buf = trace.buffer
     idx = np.array([*readout.ids, *readout.adr, *qadr, *cadr], dtype=np.int64)

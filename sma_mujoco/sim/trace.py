@@ -17,15 +17,56 @@ the benchmark), through thin views that pick rows and convert units.  Layout
 
 All columns are views of one float64 buffer (``Trace.buffer``), allocated before the
 loop starts; the loop writes a row per step with one compiled call.
+
+Because the buffer is allocated whole, its size is known before a run: :func:`check_fits`
+refuses a run whose trace (with what the caller holds per step beside it) would take more
+than :data:`MEMORY_FRACTION` of the memory available now (``docs/model.md`` §10.7) — one
+line naming the setting, instead of a process the kernel kills mid-run.
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
 #: Columns per bundle, in buffer order after the time column (power is filled after the loop).
 BUNDLE_COLUMNS = ("current_a", "strain", "temp_c", "xi", "force_n", "power_w")
+
+
+#: Bytes per trace value (the buffer is float64).
+VALUE_BYTES = 8
+#: The share of the available memory one run's trace (and its per-step inputs) may take.
+MEMORY_FRACTION = 0.5
+
+
+class TraceTooLarge(ValueError):
+    """A run whose trace would not fit in memory (:func:`check_fits`)."""
+
+
+def available_memory_bytes() -> int:
+    """Memory available to a new allocation now: ``MemAvailable`` (Linux), else the free pages."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+
+def memory_budget_bytes(share: int = 1) -> int:
+    """What one run may take: :data:`MEMORY_FRACTION` of the available memory, split ``share`` ways
+    (the runs of a sweep's workers live at the same time)."""
+    return int(available_memory_bytes() * MEMORY_FRACTION / max(int(share), 1))
+
+
+def _fmt_bytes(n: float) -> str:
+    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{n / 1e3:.3g} kB"
 
 
 @dataclass(frozen=True)
@@ -51,6 +92,24 @@ class Layout:
     @property
     def contact_column(self) -> int:
         return self.joint_column + self.joints
+
+    @property
+    def row_bytes(self) -> int:
+        """Bytes of one trace row."""
+        return self.width * VALUE_BYTES
+
+
+def check_fits(rows: int, layout: Layout, what: str, *, extra_row_bytes: int = 0, share: int = 1) -> int:
+    """Raise :class:`TraceTooLarge` (``what`` names the setting that sized the run) unless ``rows``
+    samples of ``layout`` — plus ``extra_row_bytes`` per row that the caller holds beside the
+    trace (references, per-step inputs) — fit in :func:`memory_budget_bytes`; returns the bytes."""
+    need = int(rows) * (layout.row_bytes + int(extra_row_bytes))
+    budget = memory_budget_bytes(share)
+    if need > budget:
+        raise TraceTooLarge(f"{what}: its trace of {int(rows):.3g} samples would take {_fmt_bytes(need)}, more than "
+                            f"the {_fmt_bytes(budget)} a run may use ({MEMORY_FRACTION:.0%} of the memory available"
+                            f"{f', shared by {share} workers' if share > 1 else ''}); shorten it")
+    return need
 
 
 @dataclass(frozen=True)

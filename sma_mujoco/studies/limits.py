@@ -208,11 +208,12 @@ def add_cli(sub) -> None:
 
 
 def cmd_limits(args: argparse.Namespace) -> int:
-    from sma_mujoco.io import write_json_atomic
+    from sma_mujoco.io import check_output_file, write_json_atomic
 
+    check_output_file(args.json, "--json")
     result = limits(progress=lambda msg: print(msg, file=sys.stderr, flush=True))
     print(format_table(result))
-    if args.json:
+    if args.json is not None:
         write_json_atomic(args.json, result)
         print(f"wrote {args.json}")
     return 0

@@ -148,6 +148,51 @@ def simulate(env, policy, *, release_tail_s: float = RELEASE_TAIL_S, per_physics
                    stop=_OpenAfter(n_cycle * hold, math.radians(OPEN_TOL_DEG)))
 
 
+#: Bytes a grip cycle holds per control step beside the loop's (:func:`sim.loop.input_row_bytes`):
+#: the task's reference at the control instants and at the samples (time, angles, rates, strains,
+#: phase, progress, heat), the references in degrees and percent, and the metrics' temporaries.
+#: With the trace row that makes 1075 B per step; tracemalloc's peak of a run and its metrics
+#: grew by 842 B per added step (tip_palmar, 200 vs 3200 steps): the estimate errs high.
+EPISODE_ROW_BYTES = 600
+
+
+def episode_steps(cycle_s: float, release_tail_s: float = RELEASE_TAIL_S) -> int:
+    """Control steps of a grip cycle of ``cycle_s`` followed by at most ``release_tail_s`` of release tail."""
+    from sma_mujoco.tasks import finger_grip
+
+    dt = finger_grip.CONTROL_TIMESTEP_S
+    return int(round(cycle_s / dt)) + int(round(release_tail_s / dt))
+
+
+def check_episode(posture: str, pace: str, *, params: finger.FingerParams = finger.FingerParams(),
+                  options: ctl.ControllerOptions | None = None, release_tail_s: float = RELEASE_TAIL_S,
+                  keys: str = "", workers: int = 1, **task_kwargs) -> None:
+    """Refuse, before anything is built or run, what :func:`run_episode` could not run: the
+    task's settings (``settle_s``, ``hold_s``, ``init_noise_deg``: ``GripTask`` checks them), a
+    controller rate other than the loop's (the grip cycle is controlled at the task's 100 Hz:
+    a controller told another rate would integrate with the wrong period), and a cycle whose
+    trace would not fit in memory (:func:`sim.trace.check_fits`; ``workers`` runs at once).
+    ``keys``: the prefix of the setting names in the messages (``"task."`` in a sweep)."""
+    from sma_mujoco.sim.loop import input_row_bytes
+    from sma_mujoco.sim.trace import Layout, check_fits
+    from sma_mujoco.tasks import finger_grip
+
+    if not (isinstance(release_tail_s, (int, float)) and release_tail_s >= 0 and math.isfinite(release_tail_s)):
+        raise ValueError(f"{keys}release_tail_s must be a finite number ≥ 0, got {release_tail_s!r}")
+    task = finger_grip.GripTask(posture, pace, params=params, **task_kwargs)
+    rate = 1.0 / finger_grip.CONTROL_TIMESTEP_S
+    if options is not None and not math.isclose(options.rate_hz, rate):
+        raise ValueError(f"rate_hz {options.rate_hz:g}: the grip cycle is controlled at the task's {rate:g} Hz; "
+                         f"a controller at another rate would integrate with the wrong period")
+    c = task.cycle
+    steps = episode_steps(c.duration_s, release_tail_s)
+    what = (f"{keys}settle_s {c.settle_s:g} s + {keys}hold_s {c.hold_s:g} s make a {posture} {pace} grip cycle "
+            f"of {c.duration_s:.3g} s (+ up to {release_tail_s:g} s of release)")
+    nb = len(finger.JOINTS)
+    check_fits(steps + 1, Layout(nb, nb, len(finger.TOUCH_SENSORS)), what,
+               extra_row_bytes=input_row_bytes(nb) + EPISODE_ROW_BYTES, share=workers)
+
+
 def run_episode(posture: str, pace: str, controller: str = "apid", *, seed: int = 0,
                 params: finger.FingerParams = finger.FingerParams(), options: ctl.ControllerOptions | None = None,
                 rrd_path: "str | Path | None" = None, identifications=None, policy=None, disturbance=None,
@@ -171,8 +216,7 @@ def run_episode(posture: str, pace: str, controller: str = "apid", *, seed: int 
     """
     from sma_mujoco.tasks import finger_grip
 
-    if not release_tail_s >= 0:
-        raise ValueError(f"release_tail_s must be ≥ 0, got {release_tail_s!r}")
+    check_episode(posture, pace, params=params, options=options, release_tail_s=release_tail_s, **task_kwargs)
     env = finger_grip.load(posture, pace, params=params, random=seed, **task_kwargs)
     if policy is None:
         opts = options or ctl.ControllerOptions(seed=seed)
@@ -369,6 +413,8 @@ def format_table(result: dict) -> str:
 
 # ----------------------------------------------------------------------------- CLI
 def add_cli(sub) -> None:
+    from sma_mujoco.cli import seed_arg
+
     p = sub.add_parser("rollout", help="run grip cycles headless under the study's controller",
                        description="Form, hold and release grip postures on the simulated finger under the "
                                    "inverse-Preisach + (a-)PID controller, print a table of tracking, power and "
@@ -383,7 +429,7 @@ def add_cli(sub) -> None:
                    help="strain sensor noise, standard deviation in %% strain (default 0: none)")
     p.add_argument("--init-noise-deg", type=float, default=0.0, metavar="DEG",
                    help="random initial joint angles within +-DEG (default 0: extended)")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--seed", type=seed_arg, default=0,
                    help="seed of the sensor noise and the initial angles (default 0; no effect without "
                         "--noise or --init-noise-deg)")
     p.add_argument("--no-limits", action="store_true",
@@ -401,18 +447,23 @@ def cmd_rollout(args) -> int:
 
     postures = name_list(args.posture, trajectories.posture_names(), "posture", "--posture")
     paces = name_list(args.pace, trajectories.pace_names(), "pace", "--pace")
-    if not (math.isfinite(args.noise) and args.noise >= 0):
-        raise ValueError(f"--noise must be a finite number >= 0 (% strain), got {args.noise}")
-    if not (math.isfinite(args.init_noise_deg) and args.init_noise_deg >= 0):
-        raise ValueError(f"--init-noise-deg must be a finite number >= 0, got {args.init_noise_deg}")
+    from sma_mujoco.tasks.finger_grip import MAX_INIT_NOISE_DEG
+
+    if not (math.isfinite(args.noise) and 0 <= args.noise <= ctl.MAX_NOISE_STD * 100):
+        raise ValueError(f"--noise must be in [0, {ctl.MAX_NOISE_STD * 100:g}] (% strain, the sensor noise's "
+                         f"standard deviation), got {args.noise:g}")
+    if not (math.isfinite(args.init_noise_deg) and 0 <= args.init_noise_deg <= MAX_INIT_NOISE_DEG):
+        raise ValueError(f"--init-noise-deg must be in [0, {MAX_INIT_NOISE_DEG:g}] deg (the widest joint range), "
+                         f"got {args.init_noise_deg:g}")
     options = ctl.ControllerOptions(noise_std=args.noise / 100.0, seed=args.seed)
     check_output_file(args.json, "--json")
     check_output_dir(args.plots, "--plots")
+    check_output_file(args.rrd, "--rrd")  # the recording (one case) or the name the others go beside
     for path in rrd_paths(args.rrd, [(p, s) for p in postures for s in paces]):
         check_output_file(path, "--rrd")
     with progress.Progress(len(postures) * len(paces), "rollout", "grip cycles") as bar:
         result = run_many(postures, paces, args.controller, seed=args.seed, rrd=args.rrd,
-                          plots_dir=Path(args.plots) if args.plots else None, progress=bar.say, bar=bar,
+                          plots_dir=Path(args.plots) if args.plots is not None else None, progress=bar.say, bar=bar,
                           with_limits=not args.no_limits, options=options, init_noise_deg=args.init_noise_deg)
     interrupted = result.pop("interrupted", False)
     unfinished = result.pop("unfinished", [])
@@ -423,7 +474,7 @@ def cmd_rollout(args) -> int:
         if row.get("over_safe_temp"):
             progress.write(f"warning: {row['posture']} {row['pace']}: wires reached {row['max_wire_temp_c']:.0f} °C, "
                            f"above their safe {row['safe_wire_temp_c']:.0f} °C")
-    if args.json and (result["rollouts"] or not interrupted):
+    if args.json is not None and (result["rollouts"] or not interrupted):
         if interrupted:
             result["interrupted"], result["unfinished"] = True, unfinished
         write_json_atomic(args.json, result)

@@ -117,7 +117,8 @@ def full_human_force_capped() -> Config:
 def config_from_wires(text: str) -> Config:
     """``"a,b,c"`` (MCP, PIP, DIP wire counts) → ``Config("wires_a_b_c", ...)``."""
     parts = [p.strip() for p in str(text).split(",")]
-    if len(parts) != 3 or not all(p.isdigit() for p in parts):
+    # ASCII digits only: str.isdigit() also accepts '²', which int() refuses
+    if len(parts) != 3 or not all(p.isascii() and p.isdigit() for p in parts):
         raise ValueError(f"--wires expects three positive integers 'mcp,pip,dip', got {text!r}")
     counts = [int(p) for p in parts]
     cfg = Config("wires_" + "_".join(parts), dict(zip(JOINTS, counts)))
@@ -460,7 +461,13 @@ def cmd_tipforce(args: argparse.Namespace) -> int:
     from sma_mujoco.io import check_output_file
 
     check_output_file(args.json, "--json")
-    configs = default_configs() + [config_from_wires(w) for w in (args.wires or [])]
+    configs = default_configs()
+    for text in args.wires or []:
+        cfg = config_from_wires(text)
+        same = next((c for c in configs if c.wires == cfg.wires), None)
+        if same is not None:  # it would run twice
+            raise ValueError(f"--wires {text}: the same wire counts as the config {same.name!r}; name each once")
+        configs.append(cfg)
     postures = name_list(args.postures, trajectories.posture_names(), "posture", "--postures")
     n_runs = len(configs) * len(postures) * len(PHALANGES)
     interrupts.set_hint("nothing was written")

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -105,8 +106,10 @@ class WireMaterial:
     def __post_init__(self) -> None:
         for f in fields(self):
             if f.name == "name":
-                if not isinstance(self.name, str) or not self.name:
-                    raise ValueError("material key 'name' must be a non-empty string")
+                # the name becomes part of file names (controller artifacts): a word, never a path
+                if not isinstance(self.name, str) or not _NAME.fullmatch(self.name) or ".." in self.name:
+                    raise ValueError(f"material key 'name' must be a file-name-safe word (letters, digits, "
+                                     f"'_', '-', '+', '.'; at most 64; no '..' or '/'), got {self.name!r}")
                 continue
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -122,6 +125,13 @@ class WireMaterial:
         for key in ("tail_fraction", "cooling_tail_fraction"):
             if not 0 <= getattr(self, key) < 0.5:
                 raise ValueError(f"material key {key!r} must be in [0, 0.5)")
+        if not (math.isfinite(self.area_m2) and self.area_m2 > 0):
+            raise ValueError(f"material key 'diameter_m' gives no finite cross-section, got {self.diameter_m!r}")
+        density = self.max_current_a / self.area_m2
+        if density > MAX_CURRENT_DENSITY_A_M2:
+            raise ValueError(f"material key 'max_current_a' {self.max_current_a!r} A is "
+                             f"{density / 1e6:.3g} A/mm² in a {self.diameter_m * 1e6:g} µm wire, above "
+                             f"{MAX_CURRENT_DENSITY_A_M2 / 1e6:g} A/mm² (4 x the Flexinol ratings)")
 
     # Derived geometry for a wire of a given length -------------------------------
     @property
@@ -143,6 +153,15 @@ class WireMaterial:
     def replace(self, **changes: Any) -> "WireMaterial":
         return dataclasses.replace(self, **changes)
 
+
+#: A material's name: one word of file-name characters (it names the controller artifacts).
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_+.-]{0,63}")
+
+#: Highest ``max_current_a`` per cross-section a material may declare [A/m²].  Our bound,
+#: stated as such: Flexinol's recommended currents are 22.6 A/mm² (150 µm at 400 mA) and
+#: 24.8 A/mm² (300 µm at 1.75 A); four times that is far past any wire's safe heating, and
+#: a current beyond it is a typing error, not a material (it would overflow the heat model).
+MAX_CURRENT_DENSITY_A_M2 = 100e6
 
 # Flexinol's recommended long-life working stress: Dynalloy, Inc., "Technical
 # Characteristics of Flexinol Actuator Wires" (F1140 Rev I.2): the recommended heating pull
@@ -177,6 +196,8 @@ def material_from_mapping(data: Mapping[str, Any], *, source: str = "<mapping>")
     base_name = data.pop("base", None)
     if base_name is None:
         raise ValueError(f"{source}: missing key 'base' (one of {sorted(PRESETS)})")
+    if not isinstance(base_name, str) or base_name not in PRESETS:
+        raise ValueError(f"{source}: key 'base' must name a preset ({', '.join(sorted(PRESETS))}), got {base_name!r}")
     base = get_material(base_name)
     known = {f.name for f in fields(WireMaterial)}
     unknown = sorted(set(data) - known)
@@ -196,6 +217,10 @@ def load_material(path: "str | Path") -> WireMaterial:
             doc = tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{path}: malformed TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a TOML file (not UTF-8 text: {exc.reason} at byte {exc.start})") from None
+    except IsADirectoryError:
+        raise ValueError(f"{path}: is a directory, not a material file (.toml)") from None
     table = doc.get("material", doc)
     if not isinstance(table, dict):
         raise ValueError(f"{path}: key 'material' must be a table")

@@ -375,6 +375,18 @@ def parse(data: dict, source: str = "<config>") -> ExploreConfig:
         raise ConfigError(f"{source}: {exc}") from None
 
 
+def _check_cycles(postures, e) -> None:
+    """Each evaluated grip cycle can run: its durations' trace fits in memory (``rollout.check_episode``)."""
+    from sma_mujoco.studies import rollout
+
+    for posture in postures:
+        try:
+            rollout.check_episode(posture, e.pace, release_tail_s=e.release_tail_s, keys="evaluation.",
+                                  settle_s=e.settle_s, hold_s=e.hold_s)
+        except ValueError as exc:
+            raise ConfigError(" ".join(str(exc).split())) from None
+
+
 def _resolve(cfg: _Config, data: dict, source: str) -> ExploreConfig:
     """The checks a schema cannot express (ranges, names, the palm's limits); errors without the file name."""
     from sma_mujoco.finger import trajectories
@@ -431,6 +443,7 @@ def _resolve(cfg: _Config, data: dict, source: str) -> ExploreConfig:
     if VERDICT_POSTURE not in tip_postures:
         fail("evaluation.tipforce_postures", f"must include {VERDICT_POSTURE!r}: the tip-force objectives are "
                                              f"measured at the cylindrical grip, got {list(tip_postures)}")
+    _check_cycles(postures, e)
     return ExploreConfig(
         source=source,
         study=Study(s.name, tuple(s.objectives), s.sampler, s.trials, s.seed, s.startup_trials, s.population, s.top),

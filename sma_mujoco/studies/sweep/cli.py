@@ -6,7 +6,7 @@ from pathlib import Path
 from sma_mujoco.studies import parallel
 from sma_mujoco.studies.sweep.cases import expand
 from sma_mujoco.studies.sweep.config import load_config
-from sma_mujoco.studies.sweep.run import estimate_s, run_sweep
+from sma_mujoco.studies.sweep.run import check_cases, estimate_s, run_sweep
 from sma_mujoco.studies.sweep.store import finished_rows
 
 #: Above this many cases to run, the sweep wants ``--yes`` (after printing an estimate).
@@ -40,7 +40,8 @@ def cmd_sweep(args) -> int:
 
     # everything that can be refused is refused before a file is made
     config = load_config(args.config)
-    out = Path(args.out) if args.out else Path("runs") / "sweeps" / Path(args.config).stem
+    check_output_dir(args.out, "--out")  # an empty --out is an error, not the default
+    out = Path(args.out) if args.out is not None else Path("runs") / "sweeps" / Path(args.config).stem
     check_output_dir(out, "--out")
     if args.address is not None and args.backend != "ray":
         raise ValueError(f"--address {args.address} is for the Ray backend (add --backend ray)")
@@ -52,6 +53,7 @@ def cmd_sweep(args) -> int:
     done = {r["case_id"] for r in finished_rows(out) if not (args.retry_errors and r.get("status") != "ok")}
     todo = [c for c in cases if c["id"] not in done]
     workers = args.workers or parallel.default_workers()
+    check_cases(config, todo, min(workers, max(len(todo), 1)))  # values the model rejects, traces too large
     if len(todo) > CONFIRM_ABOVE_CASES and not args.yes:
         seconds, how = estimate_s(config, todo, workers, out, say=progress.write)
         raise SweepTooLarge(f"{len(todo)} cases to run (more than {CONFIRM_ABOVE_CASES}): about "

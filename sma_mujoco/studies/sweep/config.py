@@ -27,7 +27,7 @@ from pydantic import (
 )
 
 from sma_mujoco import finger
-from sma_mujoco.control.kinds import KINDS
+from sma_mujoco.control.kinds import KINDS, MAX_SEED
 from sma_mujoco.finger import trajectories
 
 SECTIONS = ("sweep", "base", "grid", "variant")
@@ -127,7 +127,7 @@ class SweepTable(BaseModel):
     model_config = _STRICT
     postures: Names
     paces: Names
-    seeds: Annotated[list[Annotated[int, Field(strict=True, ge=0)]], Field(min_length=1)] = [0]
+    seeds: Annotated[list[Annotated[int, Field(strict=True, ge=0, le=MAX_SEED)]], Field(min_length=1)] = [0]
 
 
 _VALID_KEYS = {"design": DESIGN_KEYS, "controller": CONTROLLER_KEYS, "options": OPTION_KEYS,
@@ -270,7 +270,7 @@ def parse_config(data: dict, source: str = "<config>") -> SweepConfig:
         err = exc.errors()[0]
         key = err["loc"][0] if err["loc"] else None
         if key == "seeds":
-            raise ConfigError(f"{where}: sweep 'seeds' must be a non-empty array of integers ≥ 0, "
+            raise ConfigError(f"{where}: sweep 'seeds' must be a non-empty array of integers in 0..{MAX_SEED}, "
                               f"got {sweep.get('seeds')!r}") from None
         if key in ("postures", "paces"):
             raise ConfigError(f"{where}: sweep '{key}' must be \"all\" or a non-empty array of names, "

@@ -11,6 +11,7 @@ it run beside it, those that do follow it.
 from __future__ import annotations
 
 import functools
+import json
 import math
 import time
 import warnings
@@ -22,7 +23,7 @@ from sma_mujoco.control import artifacts
 from sma_mujoco.io import jsonable
 from sma_mujoco.studies import parallel
 from sma_mujoco.studies.sweep.cases import case_label, expand, resolve
-from sma_mujoco.studies.sweep.config import SweepConfig
+from sma_mujoco.studies.sweep.config import CASE_TABLES, ConfigError, SweepConfig
 from sma_mujoco.studies.sweep.store import ResultStore, finished_rows, make_row
 
 
@@ -61,6 +62,43 @@ def identify_job(job: dict) -> str:
     """Identify one finger bundle into the sweep's model cache (atomic write)."""
     artifacts.identify_bundle(job["joint"], job["wires"], material=job["material"], out=Path(job["out"]))
     return job["out"]
+
+
+def check_cases(config: SweepConfig, cases: list[dict], workers: int = 1) -> None:
+    """Refuse the sweep (:class:`ConfigError`, naming the file, the case and the key) if a case
+    holds a value the model rejects (:func:`resolve`: 60 wires in a 52-wire module, a negative
+    gear, an unknown material, an ambient outside the model's range) or a grip cycle the rollout
+    could not run (:func:`rollout.check_episode`: its durations, its controller rate, a trace that
+    would not fit in memory with ``workers`` cases at once).  Nothing is built or run; each
+    distinct set of case tables is resolved once."""
+    from sma_mujoco.studies import rollout
+
+    resolved: dict[str, object] = {}
+    episodes: set[str] = set()
+    for case in cases:
+        tables = json.dumps({t: case.get(t, {}) for t in CASE_TABLES}, sort_keys=True)
+        try:
+            if tables not in resolved:
+                resolved[tables] = resolve(case)
+            r = resolved[tables]
+            key = json.dumps([case["posture"], case["pace"], r.task, r.options.rate_hz], sort_keys=True)
+            if key not in episodes:
+                rollout.check_episode(case["posture"], case["pace"], params=r.params, options=r.options,
+                                      keys="task.", workers=workers, **r.task)
+                episodes.add(key)
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(f"{config.source}: {case_label(case)}: {_keyed(exc)}") from None
+
+
+def _keyed(exc: Exception) -> str:
+    """The model's message with the sweep's key for the settings it names by their own name."""
+    text = " ".join(str(exc).split())
+    for own, key in (("rate_hz", "controller.options.rate_hz"), ("ControllerOptions.", "controller.options."),
+                     ("wires[", "design.wires["), ("gear[", "design.gear["), ("material ", "design.material "),
+                     ("init_noise_deg", "task.init_noise_deg")):
+        if text.startswith(own):
+            return key + text[len(own):]
+    return text
 
 
 # ----------------------------------------------------------------------------- the sweep
