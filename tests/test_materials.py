@@ -56,3 +56,44 @@ def test_unknown_preset():
 def test_inconsistent_temperatures():
     with pytest.raises(ValueError, match="mf_c < ms_c"):
         FLEXINOL_150UM.replace(mf_c=60.0)
+
+
+# ----------------------------------------------------------------------------- names, bounds, located errors
+@pytest.mark.parametrize("name", ["../../../../elsewhere/ESCAPED", "a/b", "..", "x..y", ".hidden", "a b", "",
+                                  "a\\b", "é", "x" * 65])
+def test_a_material_name_that_is_not_a_file_name_word_is_refused(name, tmp_path):
+    """The name becomes part of the controller artifacts' file names: never a path."""
+    f = tmp_path / "m.toml"
+    f.write_text(f"[material]\nbase = '150um'\nname = {name!r}\n".replace("\\\\", "\\\\\\\\"))
+    with pytest.raises(ValueError, match=f"{f}.*'name'"):
+        load_material(f)
+
+
+@pytest.mark.parametrize("name", ["150um", "NiTi-LT_2.0", "Flexinol+HT"])
+def test_a_file_name_word_is_a_material_name(name):
+    assert FLEXINOL_150UM.replace(name=name).name == name
+
+
+def test_a_current_beyond_the_density_bound_is_refused_and_the_presets_are_within_it():
+    from sma_mujoco.wire.materials import MAX_CURRENT_DENSITY_A_M2
+
+    for m in (FLEXINOL_150UM, FLEXINOL_300UM):
+        assert m.max_current_a / m.area_m2 < MAX_CURRENT_DENSITY_A_M2 / 3
+    with pytest.raises(ValueError, match="max_current_a"):
+        FLEXINOL_150UM.replace(max_current_a=1e300)
+    with pytest.raises(ValueError, match="max_current_a"):
+        FLEXINOL_150UM.replace(max_current_a=2.0)  # 113 A/mm² in a 150 µm wire
+
+
+def test_a_bad_base_names_the_file_and_the_key(tmp_path):
+    f = tmp_path / "m.toml"
+    f.write_text("[material]\nbase = '999um'\n")
+    with pytest.raises(ValueError, match=f"{f}: key 'base'.*'999um'"):
+        load_material(f)
+
+
+def test_a_binary_file_names_the_file(tmp_path):
+    f = tmp_path / "m.toml"
+    f.write_bytes(b"\xff\xfe\x00\x81" * 64)
+    with pytest.raises(ValueError, match=f"{f}: not a TOML file"):
+        load_material(f)
