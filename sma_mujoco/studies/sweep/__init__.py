@@ -51,8 +51,13 @@ Structural mistakes (an unknown key, a word where a number belongs, NaN or inf,
 a negative current limit or duration, a grid key that a variant also sets) stop
 the sweep before it starts, with the file and the key named: the case tables
 are typed models (pydantic), validated as written and kept as written.
-A value the model rejects (60 wires in a 52-wire module) is that case's error
-row; the other cases run.  Each distinct bundle (joint, wire count) with no
+A value the model rejects (60 wires in a 52-wire module, a negative gear, an
+unknown material, an ambient outside its range) or a grip cycle the rollout could
+not run (a controller rate other than the task's 100 Hz, durations whose trace
+would not fit in memory) stops the command before any file is made, naming the
+file, the case and the key (:func:`.run.check_cases`, every case resolved once
+before the first runs); :func:`.run.run_sweep` called from Python instead makes
+such a case an error row and runs the others.  Each distinct bundle (joint, wire count) with no
 shipped controller model is identified once (``artifacts.identify_bundle``, the
 shipped models' 21 levels, 10-20 s) into ``OUT/identifications/``, kept for the next run:
 the identifications go first in the queue, the cases that do not need them run

@@ -1,8 +1,10 @@
 """Running a sweep: one case, the identifications it needs, the scheduler.
 
+:func:`check_cases` is what the command runs first: every case resolved and
+checked, the sweep refused before a file is made if one cannot run.
 :func:`run_sweep` expands a config, skips the cases the store has finished
 (:mod:`sma_mujoco.studies.sweep.store`), turns the cases whose values the model
-rejects into error rows at once and fans the others out over a
+rejects into error rows at once (a library caller's sweep) and fans the others out over a
 :class:`sma_mujoco.studies.parallel.Pool`.  A bundle with neither a shipped nor a
 cached controller model is identified once, first in the queue, into
 ``OUT/identifications/`` (:mod:`sma_mujoco.control.artifacts`); the cases that do not need
