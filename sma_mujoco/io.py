@@ -26,6 +26,8 @@ import os
 import tempfile
 from pathlib import Path
 
+from sma_mujoco import resources
+
 
 class OutputPathError(ValueError):
     """An output path that cannot be written (a directory, under a file, not writable)."""
@@ -48,8 +50,6 @@ def _nearest_existing(path: Path) -> Path:
 def shipped_dirs() -> tuple[Path, ...]:
     """The directories this package ships (resolved): ``sma_mujoco/`` (and its ``data/``),
     the MJCF ``models/`` and the ``tasks/`` — wherever they are installed."""
-    from sma_mujoco import resources
-
     package = Path(__file__).resolve().parent
     return tuple(dict.fromkeys([package, resources.models_dir().resolve(), resources.tasks_dir().resolve(),
                                 resources.data_dir().resolve()]))

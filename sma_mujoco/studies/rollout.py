@@ -29,7 +29,8 @@ from sma_mujoco.control.artifacts import load_bundle_identifications
 from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.finger import trajectories
 from sma_mujoco.sim import metrics
-from sma_mujoco.sim.trace import Trace
+from sma_mujoco.sim.loop import input_row_bytes
+from sma_mujoco.sim.trace import Layout, Trace, check_fits
 
 CONTROLLERS = KINDS
 
@@ -173,8 +174,6 @@ def check_episode(posture: str, pace: str, *, params: finger.FingerParams = fing
     a controller told another rate would integrate with the wrong period), and a cycle whose
     trace would not fit in memory (:func:`sim.trace.check_fits`; ``workers`` runs at once).
     ``keys``: the prefix of the setting names in the messages (``"task."`` in a sweep)."""
-    from sma_mujoco.sim.loop import input_row_bytes
-    from sma_mujoco.sim.trace import Layout, check_fits
     from sma_mujoco.tasks import finger_grip
 
     if not (isinstance(release_tail_s, (int, float)) and release_tail_s >= 0 and math.isfinite(release_tail_s)):

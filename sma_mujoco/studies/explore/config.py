@@ -377,7 +377,7 @@ def parse(data: dict, source: str = "<config>") -> ExploreConfig:
 
 def _check_cycles(postures, e) -> None:
     """Each evaluated grip cycle can run: its durations' trace fits in memory (``rollout.check_episode``)."""
-    from sma_mujoco.studies import rollout
+    from sma_mujoco.studies import rollout  # the model (heavy): only once the schema holds
 
     for posture in postures:
         try:
