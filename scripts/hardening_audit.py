@@ -360,21 +360,23 @@ def _package_hash(root: Path) -> str:
     return hashlib.sha256(json.dumps(sorted(_shipped_files(root).items())).encode()).hexdigest()
 
 
-def _restore_shipped(root: Path, before: dict[str, str]) -> list[str]:
-    """Remove what a case wrote into the shipped directories (new files, and directories it made);
-    returns what changed.  A changed shipped file is reported, not repaired."""
+def _shipped_dirs_now(root: Path) -> set[str]:
+    return {str(d.relative_to(root)) for top in SHIPPED_DIRS for d in (root / top).rglob("*")
+            if d.is_dir() and "__pycache__" not in d.parts}
+
+
+def _restore_shipped(root: Path, before: dict[str, str], dirs_before: set[str]) -> list[str]:
+    """Remove what a case wrote into the shipped directories (new files, and the directories it
+    made); returns what changed.  A changed shipped file is reported, not repaired."""
     after = _shipped_files(root)
     changed = sorted(k for k in after if before.get(k) != after[k])
     for k in changed:
         if k not in before:
             (root / k).unlink()
-    for top in SHIPPED_DIRS:
-        for d in sorted((root / top).rglob("*"), key=lambda q: -len(q.parts)):
-            if d.is_dir() and "__pycache__" not in d.parts and not any(d.iterdir()):
-                if not any(str(d.relative_to(root)) == k or k.startswith(str(d.relative_to(root)) + "/")
-                           for k in before):
-                    d.rmdir()
-    return changed
+    for d in sorted(_shipped_dirs_now(root) - dirs_before, key=lambda q: -len(Path(q).parts)):
+        shutil.rmtree(root / d, ignore_errors=True)
+        changed.append(d + "/")
+    return sorted(set(changed))
 
 
 def classify(rc: int | None, err: str, culprit: list[str]) -> str:
@@ -414,7 +416,8 @@ def run_bad_inputs(root: Path, py: list[str], only: str | None = None) -> list[d
                 p.mkdir()
             else:
                 p.write_bytes(content if isinstance(content, bytes) else content.encode())
-        before, outside, shipped = _tree(d), set(os.listdir(scratch_root)), _shipped_files(root)
+        before, outside = _tree(d), set(os.listdir(scratch_root))
+        shipped, shipped_dirs = _shipped_files(root), _shipped_dirs_now(root)
         t0 = time.monotonic()
         proc = subprocess.Popen(py + ["-m", "sma_mujoco.cli", *argv], cwd=d, env=env, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True, start_new_session=True)
@@ -432,7 +435,7 @@ def run_bad_inputs(root: Path, py: list[str], only: str | None = None) -> list[d
         for x in escaped:
             p = scratch_root / x
             shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink()
-        shipped_changed = _restore_shipped(root, shipped)
+        shipped_changed = _restore_shipped(root, shipped, shipped_dirs)
         verdict = classify(rc, e, culprit)
         row = {"name": name, "group": name.split(":", 1)[0] if ":" in name else "", "argv": argv,
                "verdict": verdict, "rc": rc, "wall_s": round(wall, 1),
