@@ -75,19 +75,22 @@ def check_cases(config: SweepConfig, cases: list[dict], workers: int = 1) -> Non
     distinct set of case tables is resolved once."""
     from sma_mujoco.studies import rollout
 
-    resolved: dict[str, object] = {}
-    episodes: set[str] = set()
+    # the cases of one grid point share their table objects (``expand``): keyed by identity, a
+    # 360,000-case grid resolves its 3,000 points, not every case (an empty table is no key)
+    resolved: dict[tuple, tuple] = {}
+    episodes: set[tuple] = set()
     for case in cases:
-        tables = json.dumps({t: case.get(t, {}) for t in CASE_TABLES}, sort_keys=True)
+        key = tuple(id(case[t]) if case.get(t) else None for t in CASE_TABLES)
         try:
-            if tables not in resolved:
-                resolved[tables] = resolve(case)
-            r = resolved[tables]
-            key = json.dumps([case["posture"], case["pace"], r.task, r.options.rate_hz], sort_keys=True)
-            if key not in episodes:
+            if key not in resolved:
+                r = resolve(case)
+                resolved[key] = (r, json.dumps(r.task, sort_keys=True))
+            r, task = resolved[key]
+            episode = (case["posture"], case["pace"], task, r.options.rate_hz)
+            if episode not in episodes:
                 rollout.check_episode(case["posture"], case["pace"], params=r.params, options=r.options,
                                       keys="task.", workers=workers, **r.task)
-                episodes.add(key)
+                episodes.add(episode)
         except (ValueError, TypeError) as exc:
             raise ConfigError(f"{config.source}: {case_label(case)}: {_keyed(exc)}") from None
 
