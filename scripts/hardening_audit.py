@@ -341,6 +341,9 @@ def _tree(d: Path) -> set[str]:
     return {str(p.relative_to(d)) for p in d.rglob("*")}
 
 
+#: The groups of the reliability cases (each such name starts with ``GROUP: ``).
+GROUPS = ("duration", "name-path", "shipped-dir", "storage", "checked-late", "unlocated", "silent")
+
 #: The shipped directories of a checkout: nothing a command is given may be written there.
 SHIPPED_DIRS = ("models", "tasks", "sma_mujoco")
 
@@ -437,7 +440,8 @@ def run_bad_inputs(root: Path, py: list[str], only: str | None = None) -> list[d
             shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink()
         shipped_changed = _restore_shipped(root, shipped, shipped_dirs)
         verdict = classify(rc, e, culprit)
-        row = {"name": name, "group": name.split(":", 1)[0] if ":" in name else "", "argv": argv,
+        group = name.split(": ", 1)[0]
+        row = {"name": name, "group": group if group in GROUPS else "", "argv": argv,
                "verdict": verdict, "rc": rc, "wall_s": round(wall, 1),
                "stderr_lines": len([x for x in e.splitlines() if x.strip()]),
                "first_line": next((x for x in e.splitlines() if x.strip()), "")[:300],
