@@ -226,14 +226,15 @@ def add_cli(sub) -> None:
 
 def cmd_limits(args: argparse.Namespace) -> int:
     from sma_mujoco.cli import bundle_identifications
-    from sma_mujoco.io import write_json_atomic
+    from sma_mujoco.io import check_output_file, write_json_atomic
 
+    check_output_file(args.json, "--json")
     params = finger.FingerParams(material=args.material)
     identifications = bundle_identifications(params)
     result = limits(params=params, identifications=identifications,
                     progress=lambda msg: print(msg, file=sys.stderr, flush=True))
     print(format_table(result))
-    if args.json:
+    if args.json is not None:
         write_json_atomic(args.json, result)
         print(f"wrote {args.json}")
     return 0

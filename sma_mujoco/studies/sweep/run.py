@@ -1,8 +1,10 @@
 """Running a sweep: one case, the identifications it needs, the scheduler.
 
+:func:`check_cases` is what the command runs first: every case resolved and
+checked, the sweep refused before a file is made if one cannot run.
 :func:`run_sweep` expands a config, skips the cases the store has finished
 (:mod:`sma_mujoco.studies.sweep.store`), turns the cases whose values the model
-rejects into error rows at once and fans the others out over a
+rejects into error rows at once (a library caller's sweep) and fans the others out over a
 :class:`sma_mujoco.studies.parallel.Pool`.  A bundle with neither a shipped nor a
 cached controller model is identified once, first in the queue, into
 ``OUT/identifications/`` (:mod:`sma_mujoco.control.artifacts`); the cases that do not need
@@ -11,6 +13,7 @@ it run beside it, those that do follow it.
 from __future__ import annotations
 
 import functools
+import json
 import math
 import time
 import warnings
@@ -22,7 +25,7 @@ from sma_mujoco.control import artifacts
 from sma_mujoco.io import jsonable
 from sma_mujoco.studies import parallel
 from sma_mujoco.studies.sweep.cases import case_label, expand, resolve
-from sma_mujoco.studies.sweep.config import SweepConfig
+from sma_mujoco.studies.sweep.config import CASE_TABLES, ConfigError, SweepConfig
 from sma_mujoco.studies.sweep.store import ResultStore, finished_rows, make_row
 
 
@@ -61,6 +64,46 @@ def identify_job(job: dict) -> str:
     """Identify one finger bundle into the sweep's model cache (atomic write)."""
     artifacts.identify_bundle(job["joint"], job["wires"], material=job["material"], out=Path(job["out"]))
     return job["out"]
+
+
+def check_cases(config: SweepConfig, cases: list[dict], workers: int = 1) -> None:
+    """Refuse the sweep (:class:`ConfigError`, naming the file, the case and the key) if a case
+    holds a value the model rejects (:func:`resolve`: 60 wires in a 52-wire module, a negative
+    gear, an unknown material, an ambient outside the model's range) or a grip cycle the rollout
+    could not run (:func:`rollout.check_episode`: its durations, its controller rate, a trace that
+    would not fit in memory with ``workers`` cases at once).  Nothing is built or run; each
+    distinct set of case tables is resolved once."""
+    from sma_mujoco.studies import rollout
+
+    # the cases of one grid point share their table objects (``expand``): keyed by identity, a
+    # 360,000-case grid resolves its 3,000 points, not every case (an empty table is no key)
+    resolved: dict[tuple, tuple] = {}
+    episodes: set[tuple] = set()
+    for case in cases:
+        key = tuple(id(case[t]) if case.get(t) else None for t in CASE_TABLES)
+        try:
+            if key not in resolved:
+                r = resolve(case)
+                resolved[key] = (r, json.dumps(r.task, sort_keys=True))
+            r, task = resolved[key]
+            episode = (case["posture"], case["pace"], task, r.options.rate_hz)
+            if episode not in episodes:
+                rollout.check_episode(case["posture"], case["pace"], params=r.params, options=r.options,
+                                      keys="task.", workers=workers, **r.task)
+                episodes.add(episode)
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(f"{config.source}: {case_label(case)}: {_keyed(exc)}") from None
+
+
+def _keyed(exc: Exception) -> str:
+    """The model's message with the sweep's key for the settings it names by their own name."""
+    text = " ".join(str(exc).split())
+    for own, key in (("rate_hz", "controller.options.rate_hz"), ("ControllerOptions.", "controller.options."),
+                     ("wires[", "design.wires["), ("gear[", "design.gear["), ("material ", "design.material "),
+                     ("init_noise_deg", "task.init_noise_deg")):
+        if text.startswith(own):
+            return key + text[len(own):]
+    return text
 
 
 # ----------------------------------------------------------------------------- the sweep
