@@ -9,7 +9,7 @@
 
   <!-- The free camera of the viewer starts on the hand from the front and a little above;
        offwidth/offheight: the largest offscreen frame without resizing (sma_mujoco.viz.render
-       enlarges it for a larger --size).  Offscreen frames (videos, stills) without multisampling
+       enlarges it for a larger video size).  Offscreen frames (videos, stills) without multisampling
        and the floor without reflection: on a software rasteriser (Mesa's llvmpipe) each costs
        about 2× a frame (docs/model.md §17); the viewer's window has its own multisampling. -->
   <visual>

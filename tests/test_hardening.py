@@ -296,16 +296,16 @@ def test_check_output_paths_create_nothing(tmp_path):
 def test_rollout_interrupted_keeps_the_finished_rows(scratch, capsys, monkeypatch):
     from sma_mujoco.studies import rollout
 
-    real = rollout.run_episode
-    calls = []
+    real = rollout.run_episodes
 
-    def second_call_interrupted(*args, **kwargs):
-        calls.append(args[:2])
-        if len(calls) == 2:
+    def interrupted_after_the_first(cases, *args, on_done=None, **kwargs):
+        """Ctrl-C while the batch runs, right after its first cycle (the fast one) finished."""
+        def done(i, trace, cycle):
+            on_done(i, trace, cycle)
             raise interrupts.Interrupted(signal.SIGINT)
-        return real(*args, **kwargs)
+        return real(cases, *args, on_done=done, **kwargs)
 
-    monkeypatch.setattr(rollout, "run_episode", second_call_interrupted)
+    monkeypatch.setattr(rollout, "run_episodes", interrupted_after_the_first)
     rc, out, err = run_cli(["rollout", "--posture", "tip_palmar", "--pace", "fast,medium", "--controller", "ip",
                             "--json", "r.json"], capsys)
     assert rc == 130 and "Traceback" not in err
