@@ -242,13 +242,14 @@ def test_warnings_are_one_line_each_on_the_command_line():
 @pytest.mark.slow
 def test_identify_never_writes_into_the_package(scratch, capsys):
     from sma_mujoco.control.cli import default_artifact_path
+    from sma_mujoco.wire.materials import FLEXINOL_150UM
 
     package = _package_hash()
-    assert default_artifact_path(8, "150um") == Path("runs/controllers/controller_8x150um.json")
+    assert default_artifact_path(8, FLEXINOL_150UM) == Path("runs/controllers/controller_8x150um.json")
     rc, out, err = run_cli(["identify", "--levels", "2"], capsys)
     assert rc == 0, err
     written = scratch / "runs" / "controllers" / "controller_8x150um.json"
-    assert written.is_file() and f"wrote {default_artifact_path(8, '150um')}" in out
+    assert written.is_file() and f"wrote {default_artifact_path(8, FLEXINOL_150UM)}" in out
     assert json.loads(written.read_text())["protocol"]["wire_temperature"]["150um"]["over_safe"] is False
     rc, _out, err = run_cli(["identify", "--levels", "2"], capsys)
     assert rc == 2 and "--force" in err  # an existing artifact is not replaced silently
