@@ -517,9 +517,12 @@ def run_many(postures: Iterable[str], paces: Iterable[str], controller: str = "a
                 annotate_limits(row, lim["cycles"])
             done[i] = row
 
-        # a recorded or filmed case needs the one-finger loop's per-sample hook
+        # a recorded or filmed case needs the one-finger loop's per-sample hook; so does a lone case,
+        # for speed (a batch of one finger costs more per step than the one-finger loop: bench)
         watched = [i for i in range(len(cases)) if paths[i] is not None or videos[i] is not None]
         batched = [i for i in range(len(cases)) if i not in watched]
+        if len(batched) == 1:
+            watched, batched = sorted(watched + batched), []
         for i in watched:
             (p, s), path, vpath = cases[i], paths[i], videos[i]
             keep(i, _one_of_many(len(done) + 1, len(cases), p, s, path, controller, seed, params, identifications,
