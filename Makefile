@@ -1,7 +1,8 @@
 # Two entry points for a fresh machine: `make demo` and `make test`.
 #
-# Installs are locked: requirements/run.lock (demo) and requirements/test.lock (tests)
-# pin every package with its hashes; `make lock` refreshes both from pyproject.toml,
+# Installs are locked: uv.lock (uv's universal lock) pins every package with its hashes;
+# requirements/run.txt (demo) and requirements/test.txt (tests) are its pip-installable exports,
+# installed hash-checked. `make lock` refreshes all three from pyproject.toml,
 # `make test-latest` runs the suite on the newest versions pyproject.toml allows.
 PY ?= python3
 VENV := .venv
@@ -10,8 +11,7 @@ LATEST := .venv-latest
 FLOORS := .venv-floors
 TOOLS := .venv-tools
 UV_VERSION := 0.13.15
-LOCK_FLAGS := --generate-hashes --python-version 3.11 --python-platform x86_64-manylinux_2_28 --quiet \
-              --custom-compile-command "make lock"
+EXPORT_FLAGS := --frozen --no-emit-project --format requirements-txt --quiet
 export MUJOCO_GL ?= disable
 
 .PHONY: demo test test-all test-latest test-floors lock clean
@@ -21,13 +21,13 @@ $(BIN)/python:
 
 # the locked packages (hash-checked), then the project itself without resolving anything more
 # (--no-build-isolation: its build backend is the locked setuptools)
-$(VENV)/.installed-run: $(BIN)/python pyproject.toml requirements/run.lock
-	$(BIN)/python -m pip install --quiet --require-hashes -r requirements/run.lock
+$(VENV)/.installed-run: $(BIN)/python pyproject.toml requirements/run.txt
+	$(BIN)/python -m pip install --quiet --require-hashes -r requirements/run.txt
 	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $@
 
-$(VENV)/.installed-test: $(BIN)/python pyproject.toml requirements/test.lock
-	$(BIN)/python -m pip install --quiet --require-hashes -r requirements/test.lock
+$(VENV)/.installed-test: $(BIN)/python pyproject.toml requirements/test.txt
+	$(BIN)/python -m pip install --quiet --require-hashes -r requirements/test.txt
 	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $@ $(VENV)/.installed-run
 
@@ -62,12 +62,12 @@ test-floors:
 	$(FLOORS)/bin/python -m pip install --quiet --no-deps --no-build-isolation -e .
 	$(FLOORS)/bin/python -m pytest -q -m "not slow"
 
-# refresh both locks from pyproject.toml (uv resolves; the run lock is constrained by the
-# test lock, so the demo and the tests get the same version of every shared package)
+# refresh the lock from pyproject.toml (uv resolves) and its two pip-installable exports
 lock:
 	test -x $(TOOLS)/bin/uv || ($(PY) -m venv $(TOOLS) && $(TOOLS)/bin/python -m pip install --quiet uv==$(UV_VERSION))
-	$(TOOLS)/bin/uv pip compile pyproject.toml --extra test $(LOCK_FLAGS) -o requirements/test.lock
-	$(TOOLS)/bin/uv pip compile pyproject.toml $(LOCK_FLAGS) -c requirements/test.lock -o requirements/run.lock
+	$(TOOLS)/bin/uv lock --quiet
+	$(TOOLS)/bin/uv export $(EXPORT_FLAGS) --extra test -o requirements/test.txt
+	$(TOOLS)/bin/uv export $(EXPORT_FLAGS) -o requirements/run.txt
 
 clean:
 	rm -rf $(VENV) $(LATEST) $(FLOORS) $(TOOLS) build dist *.egg-info .numba_cache runs
