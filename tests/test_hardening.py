@@ -50,23 +50,8 @@ def _artifact(mutate) -> str:
     return json.dumps(data)
 
 
-@pytest.fixture(scope="module")
-def real_rrd(tmp_path_factory) -> bytes:
-    from sma_mujoco import testbed
-    from sma_mujoco.viz import replay
-
-    path = tmp_path_factory.mktemp("rrd") / "real.rrd"
-    tb = testbed.Testbed(wires=2)
-    rec = replay.Recorder(tb.model, path=path)
-    for _ in range(30):
-        tb.step(0.3, 10)
-        rec.log(tb.data)
-    rec.close()
-    return path.read_bytes()
-
-
 @pytest.fixture
-def scratch(tmp_path, monkeypatch, real_rrd):
+def scratch(tmp_path, monkeypatch, small_rrd):
     """A working directory with the files the bad inputs point at."""
     files = {"tiny.toml": TINY, "not.toml": "[sweep\n", "big.toml": BIG,
              "nan.toml": TINY.replace("settle_s = 0.2", "settle_s = nan"),
@@ -74,8 +59,8 @@ def scratch(tmp_path, monkeypatch, real_rrd):
              "wirekey.toml": TINY + "design = { wire = 20 }\n",
              "negimax.toml": TINY.replace('kind = "ip"', 'kind = "ip", options = { i_max_a = -5 }'),
              "afile": "x\n", "empty.rrd": b"", "random.rrd": bytes(range(256)) * 16, "model.rrd": "{}\n",
-             "trunc.rrd": real_rrd[: len(real_rrd) // 2],
-             "flip.rrd": real_rrd[:64] + bytes(b ^ 0xFF for b in real_rrd[64:256]) + real_rrd[256:],
+             "trunc.rrd": small_rrd[: len(small_rrd) // 2],
+             "flip.rrd": small_rrd[:64] + bytes(b ^ 0xFF for b in small_rrd[64:256]) + small_rrd[256:],
              "corrupt.json": "{not json", "notmodel.json": '{"format": "something else"}\n',
              "noeverett.json": _artifact(lambda d: d.pop("everett")),
              "nogains.json": _artifact(lambda d: d.__setitem__("gains", [])),

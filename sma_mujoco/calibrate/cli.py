@@ -3,6 +3,7 @@ check, call :mod:`sma_mujoco.calibrate.fit`, print, write)."""
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 
@@ -15,34 +16,22 @@ def _progress(msg: str) -> None:
     progress.write(f"[{time.strftime('%H:%M:%S')}] {msg}")
 
 
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (v > 0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
-    return v
+def _float_arg(ok, must: str):
+    """An argparse type: a number for which ``ok(v)`` holds (``must`` says what it must be)."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"must be {must}, got {text}")
+        return v
+    return parse
 
 
-def _nonnegative_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (v >= 0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text}")
-    return v
-
-
-def _finite_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if v != v or v in (float("inf"), float("-inf")):
-        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
-    return v
+_positive_float = _float_arg(lambda v: 0 < v < math.inf, "a positive number")
+_nonnegative_float = _float_arg(lambda v: 0 <= v < math.inf, "a number >= 0")
+_finite_float = _float_arg(math.isfinite, "a finite number")
 
 
 def _wire_counts(text: str, n_traces: int) -> list[int]:

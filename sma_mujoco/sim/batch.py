@@ -40,8 +40,8 @@ from mujoco import batch as mjbatch
 from numba import njit
 
 from sma_mujoco.bundle.params import Slot
-from sma_mujoco.sim.loop import Plant, _bundle_params, _sample
-from sma_mujoco.sim.trace import Layout, Trace
+from sma_mujoco.sim.loop import Plant, _bundle_params, _sample, input_row_bytes
+from sma_mujoco.sim.trace import Layout, Trace, check_fits
 
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
@@ -116,9 +116,10 @@ def _write_ctrl(currents, running, ids, nb, ctrl):
 
 
 def _per_plant(values, plants: int, steps: int, bundles: int, dtype, name: str) -> np.ndarray:
-    """(plants, steps, bundles) from one array per plant (each (steps_i ≤ steps, B), padded
-    with its last row) or ``None`` (zeros / False)."""
-    out = np.zeros((plants, max(steps, 1), bundles), dtype=dtype)
+    """(steps, plants, bundles) — step-major, so that a step's row for every plant is one
+    contiguous (plants·bundles) block the policy reads without a copy — from one array per
+    plant (each (steps_i ≤ steps, B), padded with its last row) or ``None`` (zeros / False)."""
+    out = np.zeros((max(steps, 1), plants, bundles), dtype=dtype)
     if values is None:
         return out
     if len(values) != plants:
@@ -130,8 +131,8 @@ def _per_plant(values, plants: int, steps: int, bundles: int, dtype, name: str) 
         if a.ndim != 2 or a.shape[1] != bundles or a.shape[0] > steps:
             raise ValueError(f"{name}[{i}] must have one row of {bundles} per step (≤ {steps}), got {a.shape}")
         if a.shape[0]:
-            out[i, :a.shape[0]] = a
-            out[i, a.shape[0]:] = a[-1]
+            out[:a.shape[0], i] = a
+            out[a.shape[0]:, i] = a[-1]
     return out
 
 
@@ -197,6 +198,8 @@ def run_batch(plants: Sequence[Plant], policy, steps: "int | Sequence[int]", *, 
     qadr = [int(m0.joint(name).qposadr[0]) for name in p0.joints]
     cadr = [int(m0.sensor(name).adr[0]) for name in p0.contacts]
     layout = Layout(nb, len(qadr), len(cadr))
+    check_fits(n * (total + 1), layout, f"a batch of {n} plant(s) of up to {total} steps",
+               extra_row_bytes=input_row_bytes(nb))
     buf = np.full((n, total + 1, layout.width), np.nan)
     idx = np.array([*readout.ids, *readout.adr, *qadr, *cadr], dtype=np.int64)
     prm = np.ascontiguousarray(np.stack([_bundle_params(p) for p in plants]))
@@ -211,9 +214,7 @@ def run_batch(plants: Sequence[Plant], policy, steps: "int | Sequence[int]", *, 
         _sample(0, d.time, buf[i], idx, prm[i], nb, layout.joints, layout.contacts, d.ctrl, d.act, d.actuator_length,
                 d.actuator_force, d.qpos, d.sensordata, strain_now[i * nb:(i + 1) * nb])
     traces = [Trace.of_buffer(buf[i], layout) for i in range(n)]
-    ref_flat = refs.reshape(n, total, nb)
-    ref_k = np.empty(n * nb)
-    heat_k = np.empty(n * nb, dtype=bool)
+    refs, heats = refs.reshape(refs.shape[0], n * nb), heats.reshape(heats.shape[0], n * nb)  # views
     active = np.flatnonzero(running)
     out: list = [None] * n
 
@@ -238,9 +239,7 @@ def run_batch(plants: Sequence[Plant], policy, steps: "int | Sequence[int]", *, 
         for k in range(total):
             if active.size == 0:
                 break
-            ref_k[:] = ref_flat[:, k].reshape(-1)
-            heat_k[:] = heats[:, k].reshape(-1)
-            currents = policy(float(tsim[active[0]]) - t_starts[active[0]], ref_k, strain_now, heat_k)
+            currents = policy(float(tsim[active[0]]) - t_starts[active[0]], refs[k], strain_now, heats[k])
             bad = _write_ctrl(currents, running, ids, nb, ctrl)
             if bad >= 0:
                 s, j = divmod(bad, nb)

@@ -338,32 +338,27 @@ def run_episodes(cases: list[tuple[str, str]], controller: str = "apid", *, seed
         groups.setdefault(_layout_key(env.physics.model.ptr), []).append(i)
     results: list = [None] * len(cases)
     for members in groups.values():
-        plants, steps, refs, heats, stops, samples = [], [], [], [], [], []
+        plants, steps, refs, heats, stops, starts = [], [], [], [], [], []
         for i in members:
             env = envs[i]
-            t_ctrl, dt_ctrl, n_sub, n_cycle = control_instants(env, release_tail_s)
+            t_ctrl, _, n_sub, n_cycle = control_instants(env, release_tail_s)
             ref = env.task.reference(t_ctrl)
             plants.append(sim.finger_plant(env.physics))
             steps.append(t_ctrl.size)
             refs.append(np.ascontiguousarray(ref.strains))
             heats.append(np.ascontiguousarray(ref.heat_expected))
             stops.append(_OpenAfter(n_cycle, math.radians(OPEN_TOL_DEG)))
-            t_sample = t_ctrl + dt_ctrl
-            ref_at_sample = env.task.reference(t_sample)
-            samples.append((t_sample, np.degrees(ref_at_sample.joint_angles), ref_at_sample.strains * 100))
+            starts.append(float(env.physics.data.time))
         nb = len(identifications)
         policy = ctl.Controller(identifications * len(members), controller, options or ctl.ControllerOptions(seed=seed),
                                 streams=list(range(nb)) * len(members))
         policy.reset()
 
-        def finished(k: int, trace: Trace, members=members, samples=samples) -> None:
+        def finished(k: int, trace: Trace, members=members, starts=starts) -> None:
             i = members[k]
             env = envs[i]
             check_clamps(env.physics.bundles, env.physics.data.ptr)
-            t_sample, q_ref_deg, strain_ref_pct = samples[k]
-            n = trace.steps
-            grip = GripTrace(trace=trace, t=t_sample[:n], q_ref_deg=q_ref_deg[:n], strain_ref_pct=strain_ref_pct[:n],
-                             cycle_end_s=float(env.task.cycle.duration_s))
+            grip = grip_trace(env, trace, starts[k], release_tail_s)
             results[i] = (grip, env.task.cycle)
             if on_done is not None:
                 on_done(i, grip, env.task.cycle)
