@@ -38,14 +38,14 @@ def test_closed_loop_bench_smoke():
 
 @pytest.mark.parametrize("text, sizes", [("1,8,32", [1, 8, 32]), ("32,8,8", [8, 32]), ("", []), ("0", [])])
 def test_bench_batch_sizes_parse(text, sizes):
-    from sma_mujoco.studies import bench
+    from sma_mujoco.cli import bench
 
     assert bench._batch_sizes(text) == sizes
 
 
 @pytest.mark.parametrize("text", ["x", "1,-2", "2000"])
 def test_bench_bad_batch_sizes_are_refused(text):
-    from sma_mujoco.studies import bench
+    from sma_mujoco.cli import bench
 
     with pytest.raises(ValueError, match="--fingers"):
         bench._batch_sizes(text)

@@ -19,7 +19,7 @@ import pytest
 
 from sma_mujoco import interrupts
 from sma_mujoco.studies import parallel
-from sma_mujoco.studies.explore import cli as explore_cli
+from sma_mujoco.cli import explore as explore_cli
 from sma_mujoco.studies.explore import config, design
 from sma_mujoco.studies.explore import run as explore_run
 from sma_mujoco.studies.explore import study as st

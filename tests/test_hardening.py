@@ -226,7 +226,7 @@ def test_warnings_are_one_line_each_on_the_command_line():
 # ----------------------------------------------------------------------------- what is shipped
 @pytest.mark.slow
 def test_identify_never_writes_into_the_package(scratch, capsys):
-    from sma_mujoco.control.cli import default_artifact_path
+    from sma_mujoco.cli.identify import default_artifact_path
     from sma_mujoco.wire.materials import FLEXINOL_150UM
 
     package = _package_hash()

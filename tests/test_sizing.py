@@ -3,6 +3,7 @@ import json
 
 import pytest
 
+from sma_mujoco import cli
 from sma_mujoco.finger import kinematics, sizing
 
 
@@ -92,7 +93,7 @@ def test_kinematics_block(result):
 
 def test_json_written_atomically(tmp_path, result, capsys):
     path = tmp_path / "out" / "size.json"
-    assert sizing.main(["--json", str(path)]) == 0
+    assert cli.main(["size", "--json", str(path)]) == 0
     assert json.loads(path.read_text())["config"]["wires"]["dip"] == 45
     assert list(path.parent.iterdir()) == [path]  # no temp file left behind
     assert "recommended" in capsys.readouterr().out

@@ -14,26 +14,43 @@ Data flow, one module per stage:
   ``apid-study`` (the study's literal rule), ``pid``, ``ip``;
 * :mod:`.experiments` — the study's control experiments CV1–CV6 (Table 6-3);
 * :mod:`.artifacts`   — the finger bundles' artifacts: where each one is (shipped, or
-  a sweep's own), loading them, identifying a missing one;
-* :mod:`.cli`         — the ``identify`` and ``control-experiments`` commands.
+  a sweep's own), loading them, identifying a missing one.
 
 The controllers see only what a prosthesis could measure: bundle strain and the
 commanded current.  Plant internals are never read.
 """
-from sma_mujoco.control.controller import Controller, ControllerOptions
-from sma_mujoco.control.identify import (
-           Identification,
-           PlantMismatchWarning,
-           default_identification_path,
-           load_identification,
-)
-from sma_mujoco.control.itae import (
-           PIDGains,
-           itae_disturbance_pi,
-           itae_disturbance_pid,
-           tune_local,
-)
+
+import importlib as _importlib
+
 from sma_mujoco.control.kinds import KINDS
+
+#: Name → the module that defines it (``controller`` and ``identify`` import scipy and numba).
+_API = {
+    "Controller": "sma_mujoco.control.controller",
+    "ControllerOptions": "sma_mujoco.control.controller",
+    "Identification": "sma_mujoco.control.identify",
+    "PlantMismatchWarning": "sma_mujoco.control.identify",
+    "default_identification_path": "sma_mujoco.control.identify",
+    "load_identification": "sma_mujoco.control.identify",
+    "PIDGains": "sma_mujoco.control.itae",
+    "itae_disturbance_pi": "sma_mujoco.control.itae",
+    "itae_disturbance_pid": "sma_mujoco.control.itae",
+    "tune_local": "sma_mujoco.control.itae",
+}
+_SUBMODULES = ("artifacts", "controller", "experiments", "identify", "itae", "kinds")
 
 __all__ = ["KINDS", "Controller", "Identification", "ControllerOptions", "PIDGains", "PlantMismatchWarning",
            "default_identification_path", "itae_disturbance_pi", "itae_disturbance_pid", "load_identification", "tune_local"]
+
+
+def __getattr__(name: str):
+    """PEP 562: the API above loads on first use, so that a light submodule does not pay for the
+    heavy ones (a command's ``--help`` imports only light modules)."""
+    if name in _API:
+        value = getattr(_importlib.import_module(_API[name]), name)
+    elif name in _SUBMODULES:
+        value = _importlib.import_module(f"{__name__}.{name}")
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value
+    return value

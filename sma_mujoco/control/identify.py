@@ -70,6 +70,7 @@ from scipy.optimize import least_squares
 
 from sma_mujoco.constants import BUNDLE_LENGTH_M
 from sma_mujoco.control.itae import itae_disturbance_pid, tune_local
+from sma_mujoco.control.kinds import DEFAULT_LEVELS
 from sma_mujoco.io import jsonable, write_json_atomic
 from sma_mujoco.sim.loop import Constant
 from sma_mujoco.testbed import SAMPLE_HZ, RigConfig, Testbed
@@ -80,7 +81,6 @@ from sma_mujoco.wire.preisach import EverettTable, Preisach
 
 #: Bump when the artifact layout or the protocol changes meaning.
 ARTIFACT_VERSION = 2
-DEFAULT_LEVELS = 21                       # 20 mA grid over 0…400 mA
 DEFAULT_STEP_CURRENTS_MA = tuple(range(200, 401, 20))
 #: Operating points of the local step tests, per branch (mA); the forward step ends on them.
 LOCAL_HEATING_MA = tuple(range(220, 401, 20))

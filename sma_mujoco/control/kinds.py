@@ -1,5 +1,5 @@
-"""The controller kinds (``docs/model.md`` §8.5) and the seed range, named once; light to import (configs
-validate against them)."""
+"""The controller kinds (``docs/model.md`` §8.5), the seed range and the identification's default FOD
+grid, named once; light to import (configs and the command line validate against them)."""
 
 #: ``apid`` (the default, corrected a-PID), ``apid-study`` (the study's literal rule), ``pid``
 #: (fixed gains), ``ip`` (inverse-Preisach open loop).
@@ -8,3 +8,6 @@ KINDS = ("apid", "apid-study", "pid", "ip")
 #: The largest seed: seeds go to numpy's ``RandomState`` (sensor noise, initial angles), which
 #: takes 0 … 2³² − 1.
 MAX_SEED = 2**32 - 1
+
+#: Levels of the FOD protocol's current grid over 0 … I_max (``control.identify``): 20 mA steps to 400 mA.
+DEFAULT_LEVELS = 21

@@ -6,25 +6,43 @@ Modules: :mod:`.model` (``FingerParams``, building the MuJoCo model, ``Physics``
 :mod:`.constants`.  The package exposes the model's public API, so
 ``from sma_mujoco import finger; finger.FingerParams(...)`` works.
 """
-from sma_mujoco.finger.constants import JOINTS, PHALANGES
-from sma_mujoco.finger.model import (
-                                     COOLING_KINDS,
-                                     MAX_WIRES_PER_MODULE,
-                                     ORIENTATIONS,
-                                     TOUCH_SENSORS,
-                                     BundleCooling,
-                                     FingerParams,
-                                     Physics,
-                                     add_bundles,
-                                     build_model,
-                                     build_spec,
-                                     induced_rotations_deg,
-                                     load_spec,
-                                     measured_underactuation_deg,
-                                     pulley_layout,
-                                     wire_area_m2,
-)
+
+import importlib as _importlib
+
+from sma_mujoco.finger.constants import JOINTS, MAX_WIRES_PER_MODULE, PHALANGES
+
+#: Name → the module that defines it (``model`` imports MuJoCo and dm_control).
+_API = {
+    "COOLING_KINDS": "sma_mujoco.finger.model",
+    "ORIENTATIONS": "sma_mujoco.finger.model",
+    "TOUCH_SENSORS": "sma_mujoco.finger.model",
+    "BundleCooling": "sma_mujoco.finger.model",
+    "FingerParams": "sma_mujoco.finger.model",
+    "Physics": "sma_mujoco.finger.model",
+    "add_bundles": "sma_mujoco.finger.model",
+    "build_model": "sma_mujoco.finger.model",
+    "build_spec": "sma_mujoco.finger.model",
+    "induced_rotations_deg": "sma_mujoco.finger.model",
+    "load_spec": "sma_mujoco.finger.model",
+    "measured_underactuation_deg": "sma_mujoco.finger.model",
+    "pulley_layout": "sma_mujoco.finger.model",
+    "wire_area_m2": "sma_mujoco.finger.model",
+}
+_SUBMODULES = ("constants", "dynamics", "kinematics", "model", "sizing", "trajectories")
 
 __all__ = ["COOLING_KINDS", "JOINTS", "MAX_WIRES_PER_MODULE", "ORIENTATIONS", "PHALANGES", "TOUCH_SENSORS",
            "BundleCooling", "FingerParams", "Physics", "add_bundles", "build_model", "build_spec",
            "induced_rotations_deg", "load_spec", "measured_underactuation_deg", "pulley_layout", "wire_area_m2"]
+
+
+def __getattr__(name: str):
+    """PEP 562: the API above loads on first use, so that a light submodule does not pay for the
+    heavy ones (a command's ``--help`` imports only light modules)."""
+    if name in _API:
+        value = getattr(_importlib.import_module(_API[name]), name)
+    elif name in _SUBMODULES:
+        value = _importlib.import_module(f"{__name__}.{name}")
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value
+    return value

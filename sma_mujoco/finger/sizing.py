@@ -29,7 +29,6 @@ designs meet ≥ 10 N distal at ≤ 45 W.  ``run_sizing`` reports both.
 """
 from __future__ import annotations
 
-import argparse
 import math
 from dataclasses import dataclass
 
@@ -38,7 +37,6 @@ import numpy as np
 from sma_mujoco.finger import dynamics, kinematics, trajectories
 from sma_mujoco.finger import model as finger
 from sma_mujoco.finger.constants import JOINTS
-from sma_mujoco.io import write_json_atomic
 
 PHALANX = {"mcp": "proximal", "pip": "intermediate", "dip": "distal"}
 # Table 3-1: max phalangeal tip forces (cylindrical grip), N; sized at the cylindrical posture.
@@ -223,38 +221,3 @@ def format_table(result: dict) -> str:
         lines.append(f"  {row['posture']:<13}{row['pace']:<8}" + "  ".join(f"{j} {row[j]:.3f}" for j in JOINTS))
     return "\n".join(lines)
 
-
-
-
-def add_cli(subparsers) -> argparse.ArgumentParser:
-    """Register ``size`` on an argparse subparsers object (``sma-finger size [--json PATH]``)."""
-    p = subparsers.add_parser(
-        "size", help="size the finger's SMA bundles (docs/model.md §11.3)",
-        description="Size the finger's three SMA bundles from the MuJoCo finger: peak joint torques and bundle "
-                    "forces over every posture and pace, the wires for rotation and for the Table 3-1 tip "
-                    "forces, the 45 W recommendation beside the study's 15/18/45 design, and the 8-wire "
-                    "test-bed equivalent loads (pydoc sma_mujoco.finger.sizing).")
-    p.add_argument("--json", metavar="PATH", help="also write the result as JSON (atomically)")
-    p.set_defaults(func=cmd_size)
-    return p
-
-
-def cmd_size(args) -> int:
-    """Size the finger's SMA bundles (docs/model.md §11.3) and print the tables."""
-    from sma_mujoco.io import check_output_file
-
-    check_output_file(getattr(args, "json", None), "--json")
-    result = run_sizing()
-    print(format_table(result))
-    if getattr(args, "json", None):
-        print(f"wrote {write_json_atomic(args.json, result)}")
-    return 0
-
-
-def main(argv=None) -> int:
-    """``sma-finger size [ARGS]``: the registered command (one parser for it, :func:`add_cli`)."""
-    import sys
-
-    from sma_mujoco import cli
-
-    return cli.main(["size", *(sys.argv[1:] if argv is None else argv)])

@@ -31,11 +31,9 @@ The bundle-level figures are for the largest posture angle of that joint.
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import math
-import sys
 from typing import Callable
 
 import mujoco
@@ -208,33 +206,3 @@ def format_table(result: dict) -> str:
                      f"{str(c['formation_feasible']).lower():>8} {f(c['release_min_s']):>11} "
                      f"{str(c['release_feasible']).lower():>8} {c['release_shortfall_s']:>13.2f}")
     return "\n".join(lines)
-
-
-def add_cli(sub) -> None:
-    from sma_mujoco.cli import add_material_argument
-
-    p = sub.add_parser("limits", help="fastest formation and release the finger's wires physically allow",
-                       description="Measure, per bundle of the default finger, the fastest formation (bang-bang at "
-                                   "I_max from the settle state, cold and preheated) and the fastest release "
-                                   "(natural cooling from the posture), and judge every grip cycle's reference "
-                                   "against them.",
-                       epilog="example: sma-finger limits --json runs/limits.json")
-    p.add_argument("--json", metavar="PATH", help="write the limits as JSON (atomically)")
-    add_material_argument(p)
-    p.set_defaults(func=cmd_limits)
-
-
-def cmd_limits(args: argparse.Namespace) -> int:
-    from sma_mujoco.cli import bundle_identifications
-    from sma_mujoco.io import check_output_file, write_json_atomic
-
-    check_output_file(args.json, "--json")
-    params = finger.FingerParams(material=args.material)
-    identifications = bundle_identifications(params)
-    result = limits(params=params, identifications=identifications,
-                    progress=lambda msg: print(msg, file=sys.stderr, flush=True))
-    print(format_table(result))
-    if args.json is not None:
-        write_json_atomic(args.json, result)
-        print(f"wrote {args.json}")
-    return 0

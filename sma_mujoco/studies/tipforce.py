@@ -49,10 +49,8 @@ human maxima) live in ``sma_mujoco/data/tip_force_references.toml``.
 """
 from __future__ import annotations
 
-import argparse
 import functools
 import math
-import time
 import tomllib
 from dataclasses import dataclass, field, replace
 from typing import Callable, Iterable
@@ -64,7 +62,6 @@ from sma_mujoco import finger, resources
 from sma_mujoco.bundle.readout import BundleReadout, bundles
 from sma_mujoco.finger import trajectories
 from sma_mujoco.finger.constants import JOINTS, PHALANGES
-from sma_mujoco.io import write_json_atomic
 from sma_mujoco.sim.loop import Constant, Plant
 from sma_mujoco.sim.loop import run as sim_run
 from sma_mujoco.sim.trace import Trace
@@ -452,66 +449,3 @@ def format_table(result: dict) -> str:
     pinch = ref["human_pinch"]
     lines.append(f"human pinch ({pinch['source']}): tip {pinch['tip_n']:g} N, palmar {pinch['palmar_n']:g} N")
     return "\n".join(lines)
-
-
-# ----------------------------------------------------------------------------- CLI
-def cmd_tipforce(args: argparse.Namespace) -> int:
-    from sma_mujoco import interrupts, progress
-    from sma_mujoco.cli import name_list
-    from sma_mujoco.io import check_output_file
-
-    check_output_file(args.json, "--json")
-    configs = default_configs()
-    for text in args.wires or []:
-        cfg = config_from_wires(text)
-        same = next((c for c in configs if c.wires == cfg.wires), None)
-        if same is not None:  # it would run twice
-            raise ValueError(f"--wires {text}: the same wire counts as the config {same.name!r}; name each once")
-        configs.append(cfg)
-    postures = name_list(args.postures, trajectories.posture_names(), "posture", "--postures")
-    n_runs = len(configs) * len(postures) * len(PHALANGES)
-    interrupts.set_hint("nothing was written")
-    t0 = time.perf_counter()
-    with progress.Progress(n_runs, "tipforce", "load-cell runs") as bar:
-        result = run_benchmark(configs, postures=postures, progress=lambda m: bar.advance(1, m),
-                               base=finger.FingerParams(material=args.material))
-    wall = time.perf_counter() - t0
-    print(format_table(result))
-    n = sum(len(c["results"]) for c in result["configs"])
-    print(f"\n{n} load-cell runs in {wall:.1f} s wall")
-    for cfg in result["configs"]:
-        if cfg["over_safe_temp"]:
-            progress.write(f"warning: {cfg['name']}: wires reached {cfg['max_wire_temp_c']:.0f} °C, above their "
-                           f"safe {cfg['safe_wire_temp_c']:.0f} °C")
-    if args.json:
-        write_json_atomic(args.json, result)
-        print(f"wrote {args.json}")
-    return 0
-
-
-def add_cli(subparsers) -> None:
-    from sma_mujoco.cli import add_material_argument
-
-    postures = ", ".join(trajectories.posture_names())
-    p = subparsers.add_parser(
-        "tipforce", help="phalangeal tip-force benchmark on a simulated load cell",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        description="For each posture and phalanx, press the phalanx tip against a rigid load cell with\n"
-                    "its bundle at the maximum safe current until steady state, and report the contact\n"
-                    "normal force (and the force at the wire's long-life stress, 172 MPa), the bundle\n"
-                    "power, the wire temperature and the time to 90 % of the force, beside the design\n"
-                    "target (>= 10 N distal at <= 45 W), the previous best SMA finger and the human\n"
-                    "maxima (docs/model.md §11.1, §11.2).",
-        epilog="Configs: energy_efficient (15/18/45, the default finger), full_human_force_capped (the "
-               "sizing's\nwires for the Table 3-1 tip forces, at most 52 per module), plus each --wires.\n"
-               "Rig: the other two joints are clamped at the posture, only the tested bundle is driven\n"
-               "(see `python -c 'import sma_mujoco.studies.tipforce as t; help(t)'`).\n\n"
-               "examples:\n  sma-finger tipforce --json runs/tipforce.json\n"
-               "  sma-finger tipforce --wires 20,24,45 --postures cylindrical,fully_closed")
-    p.add_argument("--json", metavar="PATH", help="write the results as JSON (atomically)")
-    p.add_argument("--wires", metavar="MCP,PIP,DIP", action="append",
-                   help="an extra config with these wire counts (<= 52 each); repeatable")
-    p.add_argument("--postures", metavar="P[,P...]", default="all",
-                   help=f"comma-separated postures or 'all' (default: all = {postures})")
-    add_material_argument(p)
-    p.set_defaults(func=cmd_tipforce)

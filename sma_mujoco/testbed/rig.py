@@ -38,13 +38,10 @@ from sma_mujoco.resources import model_path
 from sma_mujoco.sim.loop import Constant, Plant, Profile
 from sma_mujoco.sim.loop import run as sim_run
 from sma_mujoco.sim.trace import Trace
+from sma_mujoco.testbed.constants import (CARRIAGE_MASS_KG, DEFAULT_PRELOAD_N, DEFAULT_SPRING_N_M, SAMPLE_HZ,
+                                          STILL_LOAD_KG)
 from sma_mujoco.wire.materials import DEFAULT_MATERIAL, WireMaterial
 
-SAMPLE_HZ = 100.0
-DEFAULT_PRELOAD_N = 8 * 70e6 * np.pi * (150e-6) ** 2 / 4  # 9.90 N
-DEFAULT_SPRING_N_M = 600.0
-CARRIAGE_MASS_KG = 0.02
-STILL_LOAD_KG = 1e-4
 
 
 @dataclass(frozen=True)

@@ -33,38 +33,10 @@ import numpy as np
 
 from sma_mujoco.finger.trajectories import PHASES
 from sma_mujoco.viz import gl
+from sma_mujoco.viz.video_options import (CAMERAS, DEFAULT_CAMERA, DEFAULT_FPS, DEFAULT_SIZE, MAX_SIZE,  # noqa: F401
+                                          check_video_path, parse_size)
 
-#: the cameras of models/scene.xml, in the order --help lists them
-CAMERAS = ("side", "closeup", "top", "distal")
-DEFAULT_CAMERA = "side"
-DEFAULT_FPS = 25                  # 40 ms a frame: every 4th 10 ms control step, exactly real time
-DEFAULT_SIZE = (640, 480)
-MAX_SIZE = (3840, 2160)
 TENDON_DRAW_RADIUS_M = 0.0006     # the 0.3 mm tendons drawn thicker, so that they show at a hand's scale
-
-
-def parse_size(text: str, option: str = "--size") -> tuple[int, int]:
-    """``"WxH"`` → ``(W, H)``: even (H.264's 4:2:0), 16 … :data:`MAX_SIZE`."""
-    parts = str(text).lower().split("x")
-    try:
-        w, h = (int(p) for p in parts)
-    except ValueError:
-        raise ValueError(f"{option} {text!r}: expected WIDTHxHEIGHT in pixels, e.g. 640x480") from None
-    if not (16 <= w <= MAX_SIZE[0] and 16 <= h <= MAX_SIZE[1]):
-        raise ValueError(f"{option} {text!r}: width in 16..{MAX_SIZE[0]}, height in 16..{MAX_SIZE[1]}")
-    if w % 2 or h % 2:
-        raise ValueError(f"{option} {text!r}: width and height must be even (H.264 video)")
-    return w, h
-
-
-def check_video_path(path: "str | Path", option: str = "--video") -> Path:
-    """A video output path: ends in ``.mp4`` and can be written (nothing is created)."""
-    from sma_mujoco.io import check_output_file
-
-    path = Path(path)
-    if path.suffix.lower() != ".mp4":
-        raise ValueError(f"{option} {path}: the video is an H.264 .mp4 file; name it PATH.mp4")
-    return check_output_file(path, option)
 
 
 def camera_id(model: mujoco.MjModel, name: str) -> int:
@@ -339,55 +311,3 @@ class Stills:
     def abort(self) -> None:
         if self.renderer is not None:
             self.renderer.close()
-
-
-# ----------------------------------------------------------------------------- command line
-def _size_arg(text: str) -> tuple[int, int]:
-    import argparse
-
-    try:
-        return parse_size(text, "")
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc).strip()) from None
-
-
-def _fps_arg(text: str) -> int:
-    import argparse
-
-    try:
-        fps = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer frame rate, got {text!r}") from None
-    if not 1 <= fps <= 120:
-        raise argparse.ArgumentTypeError(f"must be in 1..120 frames per second, got {fps}")
-    return fps
-
-
-def add_video_arguments(p) -> None:
-    """``--video PATH.mp4 [--camera NAME] [--fps N] [--size WxH]`` of ``sma-finger rollout``."""
-    p.add_argument("--video", metavar="PATH.mp4",
-                   help="render each grip cycle headless into an H.264 mp4 at real-time speed (EGL, else OSMesa); "
-                        "several cycles: PATH_<posture>_<pace>.mp4")
-    p.add_argument("--camera", choices=CAMERAS, default=None,
-                   help=f"the scene camera of --video (default {DEFAULT_CAMERA})")
-    p.add_argument("--fps", type=_fps_arg, default=None, metavar="N",
-                   help=f"frames per second of simulated time for --video (default {DEFAULT_FPS})")
-    p.add_argument("--size", type=_size_arg, default=None, metavar="WxH",
-                   help=f"frame size of --video in pixels, even numbers (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})")
-
-
-def video_request(args, paths: list) -> dict | None:
-    """The ``video=`` of ``rollout.run_many`` from the parsed arguments, every output path checked and
-    the GL backend required (:func:`sma_mujoco.viz.gl.require`) before anything runs; None without
-    ``--video``."""
-    if args.video is None:
-        given = [f"--{k}" for k in ("camera", "fps", "size") if getattr(args, k) is not None]
-        if given:
-            raise ValueError(f"{', '.join(given)}: only with --video PATH.mp4")
-        return None
-    check_video_path(args.video)
-    for path in paths:
-        check_video_path(path)
-    gl.require()
-    return {"path": args.video, "camera": args.camera or DEFAULT_CAMERA, "fps": args.fps or DEFAULT_FPS,
-            "size": args.size or DEFAULT_SIZE}

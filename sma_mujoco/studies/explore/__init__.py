@@ -14,13 +14,6 @@ reports the Pareto front against the study's 15/18/45 design (:mod:`.report`).
 Modules: ``config`` (TOML schema, located errors), ``design`` (one design, how a
 trial draws it), ``evaluate`` (objectives, constraints, cached controller models),
 ``study`` (Optuna storage, sampler, resume, workers), ``report`` (front, files),
-``run`` (the whole run), ``cli`` (the sub-command).
+``run`` (the whole run); the sub-command is ``sma_mujoco.cli.explore``.
 """
 from __future__ import annotations
-
-
-def add_cli(sub) -> None:
-    """Register ``sma-finger explore`` (imports nothing heavy: Optuna loads when it runs)."""
-    from sma_mujoco.studies.explore.cli import add_cli as _add
-
-    _add(sub)

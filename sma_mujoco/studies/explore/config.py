@@ -58,7 +58,7 @@ from typing import Annotated, Literal, Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr, ValidationError
 
-from sma_mujoco.control.kinds import KINDS
+from sma_mujoco.control.kinds import KINDS, MAX_SEED  # the samplers' seeds are numpy's 32-bit seeds
 from sma_mujoco.finger.constants import JOINTS, MAX_WIRES_PER_MODULE
 from sma_mujoco.wire.materials import FLEXINOL_150UM, FLEXINOL_300UM, WireMaterial
 
@@ -80,7 +80,6 @@ VERDICT_POSTURE = "cylindrical"  # tipforce.VERDICT_POSTURE: the grip of Table 3
 STUDY_DESIGN = {"wires": (15, 18, 45), "gears": (1.0, 1.6, 1.3), "pulley_radius_mm": 2.3,
                 "bundle_length_mm": 66.0, "diameter_um": 150, "cooling": ("none", "none", "none")}
 HEAT_SINK_DEFAULT_W_K = 2.666e-3  # heat.HEAT_SINK_ALUMINIUM_W_K (checked in tests)
-MAX_SEED = 2**32 - 1             # the samplers' seeds are numpy's 32-bit seeds
 
 
 class ConfigError(ValueError):

@@ -75,7 +75,7 @@ also has ``resolved`` (every setting the model ran with, defaults included),
 ``traceback``, ``worker`` and ``finished_at``.
 
 On the command line, the arguments and the output directory are checked before
-any file is made; more than :data:`.cli.CONFIRM_ABOVE_CASES` cases to run need
+any file is made; more than :data:`sma_mujoco.cli.sweep.CONFIRM_ABOVE_CASES` cases to run need
 ``--yes`` (the refusal prints the count and an estimate of the time, from the
 finished rows or from one calibration case).  Ctrl-C (or SIGTERM) lets the
 running cases finish, keeps every finished row and prints how to resume; a

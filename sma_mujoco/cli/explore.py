@@ -6,8 +6,9 @@ import signal
 import sys
 import time
 
-from sma_mujoco.cli import add_material_argument, int_range, positive_int
-from sma_mujoco.studies.explore.config import MAX_SEED
+from sma_mujoco import interrupts
+from sma_mujoco.cli.args import add_material_argument, int_range, positive_int
+from sma_mujoco.control.kinds import MAX_SEED
 
 EPILOG = """\
 example (the small example study, about 3 minutes on 2 cores):
@@ -57,16 +58,15 @@ def add_cli(sub) -> None:
 
 
 def cmd_explore(args: argparse.Namespace) -> int:
+    # heavy: optuna, pydantic, MuJoCo/numba, deferred so --help is instant
+    from tqdm import tqdm
+
     from sma_mujoco.studies.explore import config, report
     from sma_mujoco.studies.explore import study as st
     from sma_mujoco.studies.explore.run import Interrupted, default_out, run
 
     def say(msg: str) -> None:
-        from tqdm import tqdm
-
         tqdm.write(f"[{time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr)
-
-    from sma_mujoco import interrupts
 
     cfg = config.load(args.config)
     if args.material is not None:

@@ -4,11 +4,11 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from sma_mujoco import interrupts, progress
+from sma_mujoco.cli.args import add_material_argument, positive_int
+from sma_mujoco.io import check_output_dir
 from sma_mujoco.studies import parallel
-from sma_mujoco.studies.sweep.cases import expand
-from sma_mujoco.studies.sweep.config import load_config
-from sma_mujoco.studies.sweep.run import check_cases, estimate_s, run_sweep
-from sma_mujoco.studies.sweep.store import finished_rows
+from sma_mujoco.studies.parallel import BACKENDS
 
 #: Above this many cases to run, the sweep wants ``--yes`` (after printing an estimate).
 CONFIRM_ABOVE_CASES = 1000
@@ -20,13 +20,11 @@ def add_cli(sub) -> None:
                                    "(or a Ray cluster) and append each result to OUT/results.csv and "
                                    "OUT/results.jsonl as it finishes; rerun on the same OUT to resume.  "
                                    "Exit status 1 when any case ended in an error.")
-    from sma_mujoco.cli import add_material_argument, positive_int
-
     p.add_argument("config", metavar="CONFIG.toml", help="sweep config (format: pydoc sma_mujoco.studies.sweep)")
     p.add_argument("--workers", type=positive_int, default=None, metavar="W",
                    help="worker processes (default: every CPU)")
     p.add_argument("--out", metavar="DIR", help="output directory (default: runs/sweeps/<config name>)")
-    p.add_argument("--backend", choices=parallel.BACKENDS, default="local", help="local processes or Ray")
+    p.add_argument("--backend", choices=BACKENDS, default="local", help="local processes or Ray")
     p.add_argument("--address", metavar="ADDR", help="Ray cluster address (with --backend ray)")
     add_material_argument(p, "the wire of the cases whose design sets no material")
     p.add_argument("--retry-errors", action="store_true", help="rerun the cases that ended in an error")
@@ -37,8 +35,11 @@ def add_cli(sub) -> None:
 
 
 def cmd_sweep(args) -> int:
-    from sma_mujoco import interrupts, progress
-    from sma_mujoco.io import check_output_dir
+    # heavy: pydantic (the config), MuJoCo/numba (the checks), deferred so --help is instant
+    from sma_mujoco.studies.sweep.cases import expand
+    from sma_mujoco.studies.sweep.config import load_config
+    from sma_mujoco.studies.sweep.run import check_cases, estimate_s, run_sweep
+    from sma_mujoco.studies.sweep.store import finished_rows
 
     # everything that can be refused is refused before a file is made
     config = dataclasses.replace(load_config(args.config), material=args.material)

@@ -1,0 +1,128 @@
+"""The argument types and helpers every command shares (argparse only).
+
+Imports nothing of the project but light leaf modules (the shared constants, the seed
+range, the material parser, none of which loads numpy): building the parser stays instant.
+A value becomes a domain object here, once, at the edge (``--material`` →
+:class:`~sma_mujoco.wire.materials.WireMaterial`).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+
+from sma_mujoco.constants import DEFAULT_MATERIAL_NAME
+from sma_mujoco.control.kinds import MAX_SEED
+from sma_mujoco.wire.materials import parse_material
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``PROG: error: WHAT (see PROG --help)``."""
+
+    def error(self, message: str):  # noqa: D401  (argparse's hook)
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    return _int_at_least(text, 1)
+
+
+def nonnegative_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    return _int_at_least(text, 0)
+
+
+def _int_at_least(text: str, lo: int) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < lo:
+        raise argparse.ArgumentTypeError(f"must be {'positive' if lo == 1 else f'>= {lo}'}, got {value}")
+    return value
+
+
+def thread_count(text: str) -> int:
+    """argparse type: threads of a batch, 1 … 4 × the CPUs (``sma_mujoco.sim.batch.check_threads``)."""
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    value = _int_at_least(text, 1)
+    if value > 4 * cpus:
+        raise argparse.ArgumentTypeError(f"must be in 1..{4 * cpus} (at most 4 x the {cpus} CPUs here), got {value}")
+    return value
+
+
+def add_threads_arg(p) -> None:
+    """``--threads N``: the batch engine's threads (default: every CPU)."""
+    p.add_argument("--threads", type=thread_count, default=None, metavar="N",
+                   help="threads stepping the grip cycles at once (mujoco.batch; default: every CPU here)")
+
+
+def int_range(lo: int, hi: int):
+    """argparse type: an integer in [lo, hi]."""
+    def parse(text: str) -> int:
+        value = _int_at_least(text, lo)
+        if value > hi:
+            raise argparse.ArgumentTypeError(f"must be in {lo}..{hi}, got {value}")
+        return value
+    parse.__name__ = f"integer in {lo}..{hi}"
+    return parse
+
+
+def float_arg(ok, must: str):
+    """argparse type: a number for which ``ok(v)`` holds (``must`` says what it must be)."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"must be {must}, got {text}")
+        return v
+    return parse
+
+
+positive_float = float_arg(lambda v: 0 < v < math.inf, "a positive number")
+nonnegative_float = float_arg(lambda v: 0 <= v < math.inf, "a number >= 0")
+finite_float = float_arg(math.isfinite, "a finite number")
+
+
+def material_arg(text: str):
+    """argparse type of ``--material``: a preset name or a TOML file of overrides, parsed here
+    into a :class:`~sma_mujoco.wire.materials.WireMaterial` (errors name the file and the key)."""
+    try:
+        return parse_material(text, where="")  # argparse names the flag
+    except (ValueError, OSError) as exc:
+        raise argparse.ArgumentTypeError(" ".join(str(exc).split())) from None
+
+
+def add_material_argument(parser: argparse.ArgumentParser, what: str = "every bundle's wire",
+                          default: str | None = DEFAULT_MATERIAL_NAME) -> None:
+    """``--material NAME|FILE.toml`` (default: the 150 µm preset)."""
+    parser.add_argument("--material", type=material_arg, default=default, metavar="NAME|FILE.toml",
+                        help=f"{what}: a preset (150um, 300um) or a TOML file of overrides (pydoc "
+                             f"sma_mujoco.wire.materials)" + (f"; default {default}" if default else ""))
+
+
+def seed_arg(text: str) -> int:
+    """argparse type: a seed, an integer in 0 … ``control.kinds.MAX_SEED`` (numpy's range)."""
+    return int_range(0, MAX_SEED)(text)
+
+
+def name_list(text: str, valid, what: str, option: str) -> list[str]:
+    """A comma-separated list of names from ``valid``, or ``all`` (every one, in ``valid``'s order);
+    an empty list, an unknown name or a name given twice (it would run twice) is a
+    ``ValueError`` that names ``option``."""
+    valid = list(valid)
+    if text == "all":
+        return valid
+    names = [v.strip() for v in text.split(",") if v.strip()]
+    if not names:
+        raise ValueError(f"{option} {text!r} names no {what}; valid: {valid} or 'all'")
+    bad = [v for v in names if v not in valid]
+    if bad:
+        raise ValueError(f"{option}: unknown {what} {bad}; valid: {valid} or 'all'")
+    twice = sorted({v for v in names if names.count(v) > 1})
+    if twice:
+        raise ValueError(f"{option} {text!r}: {what} {', '.join(map(repr, twice))} given twice; name each once")
+    return names

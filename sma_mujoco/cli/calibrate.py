@@ -1,0 +1,165 @@
+"""``sma-finger calibrate``: fit a wire's material constants to measured test-bed traces (thin: parse,
+check, call :mod:`sma_mujoco.calibrate.fit`, print, write)."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from sma_mujoco import interrupts
+from sma_mujoco.calibrate.parameters import PARAMETERS
+from sma_mujoco.cli.args import finite_float, int_range, nonnegative_float, positive_float
+from sma_mujoco.cli.common import say
+from sma_mujoco.finger.constants import MAX_WIRES_PER_MODULE
+from sma_mujoco.io import atomic_path, check_output_file, write_json_atomic
+from sma_mujoco.studies.parallel import default_workers
+from sma_mujoco.testbed.constants import DEFAULT_PRELOAD_N, DEFAULT_SPRING_N_M
+from sma_mujoco.wire.materials import get_material, load_material
+
+DIAMETERS_UM = (150, 300)
+
+
+def add_cli(sub) -> None:
+    p = sub.add_parser(
+        "calibrate", help="fit a wire's material constants to measured test-bed traces -> material TOML",
+        description="Replay the measured current of each trace (CSV: time_s, current_a, strain_pct; optional "
+                    "temperature_c, force_n, voltage_v) through the simulated test bed and fit the constants a "
+                    "different wire batch changes (transformation temperatures, convection offset, heat capacity, "
+                    "transformation strain, resistivities, hysteresis tails) by bounded least squares weighted "
+                    "by the sensor noise; report standard errors and correlations, the fit's RMSE beside the "
+                    "preset's, and with --validate the RMSE on held-out traces; write a material TOML that "
+                    "--material accepts (docs/model.md §16).",
+        epilog="example: sma-finger calibrate steps.csv stairs.csv --validate sine.csv --out runs/materials/"
+               "lab.toml --json runs/cal.json --plot runs/cal.png")
+    p.add_argument("traces", nargs="+", metavar="TRACES.csv", help="measured traces on the same wire (fitted together)")
+    p.add_argument("--validate", nargs="+", metavar="HELDOUT.csv", help="held-out traces the fit never sees")
+    p.add_argument("--wires", default="8", metavar="N[,N...]",
+                   help="wires in the bundle: one count, or one per trace (default 8; held-out traces use the first)")
+    p.add_argument("--diameter-um", type=int, choices=DIAMETERS_UM, default=150,
+                   help="wire diameter; its preset is where the fit starts (default 150)")
+    p.add_argument("--length-mm", type=positive_float, default=66.0, help="bundle length (default 66)")
+    p.add_argument("--preload-n", type=positive_float, default=round(DEFAULT_PRELOAD_N, 3),
+                   help=f"bias spring preload (default {DEFAULT_PRELOAD_N:.2f}: 70 MPa on 8 x 150 um)")
+    p.add_argument("--spring-n-m", type=positive_float, default=DEFAULT_SPRING_N_M,
+                   help=f"bias spring stiffness (default {DEFAULT_SPRING_N_M:g})")
+    p.add_argument("--load-kg", type=nonnegative_float, default=0.0, help="hanging load (default 0)")
+    p.add_argument("--ambient-c", type=finite_float, default=21.0, help="ambient temperature (default 21)")
+    p.add_argument("--params", metavar="KEY[,KEY...]",
+                   help=f"the parameters to fit (default: all the data determine); valid: {', '.join(PARAMETERS)}")
+    p.add_argument("--fix", metavar="KEY[,KEY...]", help="parameters to keep at the preset")
+    p.add_argument("--strain-noise-pct", type=positive_float, default=0.005,
+                   help="strain sensor noise, one std (default 0.005)")
+    p.add_argument("--temp-noise-c", type=positive_float, default=0.5, help="temperature noise (default 0.5)")
+    p.add_argument("--force-noise-n", type=positive_float, default=0.02, help="force noise (default 0.02)")
+    p.add_argument("--voltage-noise-v", type=positive_float, default=0.005, help="voltage noise (default 0.005)")
+    p.add_argument("--name", help="the calibrated material's name (default: calibrated-<first trace's stem>)")
+    p.add_argument("--out", metavar="FILE.toml", help="material TOML (default: runs/materials/<name>.toml)")
+    p.add_argument("--force", action="store_true", help="replace an existing --out")
+    p.add_argument("--json", metavar="REPORT.json", help="write the report as JSON (atomically)")
+    p.add_argument("--plot", metavar="FIT.png", help="measured vs fitted strain (temperature) and strain-current loops")
+    p.add_argument("--timestep-ms", type=int, choices=(1, 2), default=1,
+                   help="physics step of the replays: the rig's own 1 (default) or 2, ≈ 1.7x faster but with a "
+                        "strain error ≈ 3x the sensor noise that biases the constants (docs/model.md §16.2)")
+    p.add_argument("--workers", type=int_range(1, 256), default=min(2, default_workers()), metavar="W",
+                   help="processes for the Jacobian (default: 2 or the CPUs, whichever is fewer)")
+    p.add_argument("--max-iterations", type=int_range(1, 1000), default=30, metavar="N",
+                   help="least-squares iterations at most (default 30)")
+    p.set_defaults(func=cmd_calibrate)
+
+
+def _wire_counts(text: str, n_traces: int) -> list[int]:
+    try:
+        counts = [int(v) for v in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--wires {text!r}: expected N or N,N,... (one per trace)") from None
+    if any(not 1 <= c <= MAX_WIRES_PER_MODULE for c in counts):
+        raise ValueError(f"--wires {text!r}: each count must be in 1..{MAX_WIRES_PER_MODULE}")
+    if len(counts) == 1:
+        return counts * n_traces
+    if len(counts) != n_traces:
+        raise ValueError(f"--wires {text!r}: {len(counts)} counts for {n_traces} trace(s); give one, or one per trace")
+    return counts
+
+
+def format_report(cal, validation: dict | None) -> str:
+    """The fitted constants beside the preset, their standard errors, the fit and validation RMSE."""
+    rep = cal.report()
+    lines = [f"calibrated material {cal.material.name!r} (base {cal.problem.base.name}): "
+             f"{cal.evaluations} model evaluations in {cal.wall_s:.1f} s "
+             f"({cal.wall_s / max(cal.evaluations, 1):.2f} s each); noise ratio {cal.chi:.2f}",
+             f"  {'constant':30s} {'preset':>12s} {'fitted':>12s} {'std error':>10s}"]
+    for k, v in cal.parameters.items():
+        lines.append(f"  {k:30s} {rep['preset'][k]:12.5g} {v:12.5g} {cal.standard_errors[k]:10.3g}")
+    for c in rep["correlations"][:3]:
+        lines.append(f"  correlation {c['a']} / {c['b']}: {c['r']:+.3f}")
+    for k, why in cal.flagged.items():
+        lines.append(f"  flagged {k}: {why}")
+    for k, why in cal.fixed.items():
+        if why != "not fitted":
+            lines.append(f"  fixed {k} at the preset: {why}")
+
+    def row(label, cal_r, pre_r):
+        t = (f", temperature {cal_r['temperature_rmse_c']:.3f} °C (preset {pre_r['temperature_rmse_c']:.3f} °C)"
+             if cal_r["temperature_rmse_c"] is not None else "")
+        return (f"  {label}: strain RMSE {cal_r['strain_rmse_pct']:.4f} % (preset "
+                f"{pre_r['strain_rmse_pct']:.4f} %){t}")
+
+    lines.append(row("fit", cal.fit, cal.preset_fit))
+    if validation is not None:
+        lines.append(row("validation", validation["calibrated"], validation["preset"]))
+    return "\n".join(lines)
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from sma_mujoco.calibrate import fit, traces  # heavy: scipy and the test bed, deferred so --help is instant
+
+    # everything is checked before anything runs or is written
+    base = get_material(f"{args.diameter_um}um")
+    name = fit.check_name(args.name or f"calibrated-{Path(args.traces[0]).stem}")
+    out = Path(args.out) if args.out else Path("runs") / "materials" / f"{name}.toml"
+    check_output_file(out, "--out")
+    if out.exists() and not args.force:
+        raise ValueError(f"--out {out}: already exists; add --force to replace it")
+    check_output_file(args.json, "--json")
+    check_output_file(args.plot, "--plot")
+    for path in [out] + [Path(p) for p in (args.json, args.plot) if p]:
+        for src in args.traces + (args.validate or []):
+            if Path(src).resolve() == path.resolve():
+                raise ValueError(f"output {path} is also an input trace")
+    noise = fit.Noise(strain_pct=args.strain_noise_pct, temp_c=args.temp_noise_c, force_n=args.force_noise_n,
+                      voltage_v=args.voltage_noise_v)
+    fit_traces = [traces.read_trace(p, base.max_current_a) for p in args.traces]
+    held_out = [traces.read_trace(p, base.max_current_a) for p in (args.validate or [])]
+    rig = dict(bundle_length_m=args.length_mm * 1e-3, bias_preload_n=args.preload_n,
+               bias_stiffness_n_m=args.spring_n_m, load_kg=args.load_kg, temp_amb_c=args.ambient_c)
+    counts = _wire_counts(args.wires, len(fit_traces))
+    rigs = [fit.rig_for(args.diameter_um, wires=n, **rig) for n in counts]
+    val_rigs = [fit.rig_for(args.diameter_um, wires=counts[0], **rig) for _ in held_out]
+    requested = fit.DEFAULT_FREE if not args.params else tuple(v.strip() for v in args.params.split(",") if v.strip())
+    fix = tuple(v.strip() for v in (args.fix or "").split(",") if v.strip())
+    free, fixed = fit.free_parameters(fit_traces, requested, fix)
+
+    interrupts.set_hint("nothing was written")
+    problem = fit.Problem(base=base, free=free, traces=tuple(fit_traces), rigs=tuple(rigs), noise=noise,
+                          timestep_s=args.timestep_ms * 1e-3)
+    for k, why in fixed.items():
+        if why != "not fitted":
+            say(f"{k} fixed at the preset: {why}")
+    cal = fit.calibrate(problem, name=name, fixed=fixed, workers=args.workers, max_iterations=args.max_iterations,
+                        progress=say)
+    validation = fit.validate(cal, held_out, val_rigs) if held_out else None
+    print(format_report(cal, validation))
+
+    text = fit.material_toml(cal, args.traces)
+    with atomic_path(out, suffix=".toml.part", what="--out") as tmp:
+        Path(tmp).write_text(text)
+    load_material(out)  # what identify --material and every other command will read
+    print(f"wrote {out}  (use it with: sma-finger identify --material {out})")
+    if args.json:
+        write_json_atomic(args.json, cal.report(validation))
+        print(f"wrote {args.json}")
+    if args.plot:
+        from sma_mujoco.viz import calibration_plots  # heavy: matplotlib, only with --plot
+
+        calibration_plots.fit_figure(cal, validation, held_out, args.plot)
+        print(f"wrote {args.plot}")
+    return 0

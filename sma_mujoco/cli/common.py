@@ -1,0 +1,42 @@
+"""What several commands share beyond argument parsing: the timestamped progress line, the
+warning for wires that ran hot, and the finger bundles' controller models for a command."""
+from __future__ import annotations
+
+import time
+
+from sma_mujoco import progress
+
+
+def say(msg: str) -> None:
+    """One timestamped progress line on stderr (above a bar, if one is drawn)."""
+    progress.write(f"[{time.strftime('%H:%M:%S')}] {msg}")
+
+
+def warn_overheating(report: dict) -> None:
+    """One warning line per material whose wires went above their safe temperature."""
+    for name, r in report.items():
+        if r.get("over_safe"):
+            progress.write(f"warning: {name} wires reached {r['max_c']:.0f} °C, above their safe "
+                           f"{r['safe_c']:.0f} °C (materials.WireMaterial.safe_temp_c)")
+
+
+def bundle_identifications(params) -> list:
+    """The controller models of a finger's bundles for a command: shipped, or cached under
+    ``runs/controllers/``, or identified there now (with a progress bar; a few minutes each, once)."""
+    # heavy: scipy/numba (the identification), deferred so that --help is instant
+    from sma_mujoco.control import artifacts
+    from sma_mujoco.control import identify as idf
+
+    missing = artifacts.missing_identifications(params, artifacts.CACHE_DIR)
+    if not missing:
+        return artifacts.load_bundle_identifications(params, artifacts.CACHE_DIR)
+    per_bundle = idf.DEFAULT_LEVELS + len(idf.LOCAL_HEATING_MA) + len(idf.LOCAL_COOLING_MA) + \
+        len(idf.DEFAULT_STEP_CURRENTS_MA)
+    with progress.Progress(len(missing) * per_bundle, "identify", "steps") as bar:
+        def said(msg: str) -> None:
+            if msg.startswith("identifying the "):
+                bar.say(msg)
+                bar.working_on(msg.split(" on the test bed")[0].removeprefix("identifying the "))
+            else:
+                bar.advance(1, msg)
+        return artifacts.load_bundle_identifications(params, artifacts.CACHE_DIR, make_missing=True, progress=said)
