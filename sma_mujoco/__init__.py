@@ -1,14 +1,29 @@
 """sma_mujoco: shape-memory-alloy bundle actuators and a prosthetic index finger in MuJoCo.
 
-Data flow, one subpackage per stage (the model: ``docs/model.md``):
-  wire (materials -> heat, Eq. 5-1 -> preisach, shared by plant and controller -> mechanics)
-  -> bundle (the MuJoCo actuator: callbacks, state in mjData.act, readouts)
-  -> testbed / finger (MJCF models) -> control (identification, inverse Preisach + a-PID)
-  -> sim (metrics) -> studies (rollouts, limits, tip force, bench, sweeps)
-  -> viz (plots, rerun, headless frames and video, the live viewer).
-``cli`` is the ``sma-finger`` command, ``io`` the atomic output files, ``constants`` the values
-every stage shares (the default wire, the palm's bundle length).  A wire is parsed once where it
-enters (``wire.materials.parse_material``) and travels as one ``WireMaterial``.
+One subpackage per stage (the model: ``docs/model.md``).  Stages, top to bottom — a module
+imports only from its own stage or one below it (``[tool.importlinter]`` in ``pyproject.toml``,
+checked by ``tests/test_layers.py``; no import cycles):
+
+  cli        the ``sma-finger`` command: argument parsing, one module per command
+  calibrate  fitting a lab's own wire to measured test-bed traces (on the studies' parallel pool)
+  studies    what the simulation is for: rollouts, limits, tip force, bench, sweeps, the explorer
+  control | viz
+             control: identification, inverse Preisach + a-PID, the control experiments;
+             viz: plots, rerun recordings, headless frames and video, the live viewer
+             (independent of each other: an experiment returns data, the command plots it)
+  testbed    the characterisation rig and its protocols
+  sim        the one simulation loop, its trace and metrics (the finger's plant)
+  finger     the MJCF finger: kinematics, dynamics, sizing, postures and trajectories
+  bundle     the SMA bundle as a MuJoCo actuator: callbacks, state in mjData.act, readouts
+  wire       materials -> heat (Eq. 5-1) -> preisach (plant and controller) -> mechanics
+  progress > interrupts > io > resources | constants
+             the progress bar, Ctrl-C handling, atomic output files, the shipped data, the
+             values every stage shares (the default wire, the palm's bundle length)
+
+``tasks`` (the dm_control grip tasks, ``sma_mujoco.tasks``) sits on ``finger`` and ``bundle``.
+A wire is parsed once where it enters (``wire.materials.parse_material``) and travels as one
+``WireMaterial``.  The packages export their API lazily, so that a light module (the posture
+names, the controller kinds) does not load MuJoCo: ``sma-finger --help`` stays instant.
 """
 import hashlib as _hashlib
 import os as _os

@@ -25,6 +25,8 @@ import sys
 import threading
 from typing import Callable
 
+from sma_mujoco.io import remove_open_temporaries
+
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
@@ -130,11 +132,9 @@ def remove_hard_stop(fn: Callable[[], None]) -> None:
             _hooks.remove(fn)
 
 
-def notice(msg: str) -> None:
-    """One line on stderr, above a progress bar if one is drawn."""
-    from sma_mujoco import progress
-
-    progress.write(f"{_prog}: {msg}")
+def program() -> str:
+    """The name the stop lines start with (``install``'s ``prog``)."""
+    return _prog
 
 
 def _handle(signum, _frame) -> None:
@@ -161,8 +161,6 @@ def hard_stop(signum: int) -> None:
         multiprocessing.util._run_finalizers(0)
     except Exception:  # noqa: BLE001
         pass
-    from sma_mujoco.io import remove_open_temporaries
-
     remove_open_temporaries()
     name = signal.Signals(signum).name
     line = f"{_prog}: {name} again: stopped at once, worker processes terminated"

@@ -13,6 +13,8 @@ import sys
 import threading
 import time
 
+from sma_mujoco import interrupts
+
 _active: list["Progress"] = []
 _write_lock = threading.RLock()
 
@@ -20,8 +22,6 @@ _write_lock = threading.RLock()
 def _checkpoint() -> None:
     """A stop that a native call swallowed is raised here (main thread only)."""
     if threading.current_thread() is threading.main_thread():
-        from sma_mujoco import interrupts
-
         interrupts.checkpoint()
 
 
@@ -37,6 +37,12 @@ def write(msg: str) -> None:
             bar.bar.write(msg, file=sys.stderr)
         else:
             print(msg, file=sys.stderr, flush=True)
+
+
+def notice(msg: str) -> None:
+    """One line ``PROG: MSG`` on stderr (PROG: the command whose stop handlers are installed,
+    :func:`sma_mujoco.interrupts.install`), above a progress bar if one is drawn."""
+    write(f"{interrupts.program()}: {msg}")
 
 
 def fmt_s(seconds: float) -> str:

@@ -47,7 +47,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
-from pathlib import Path
 from typing import Callable, Iterable
 
 import mujoco
@@ -447,9 +446,17 @@ def identification_summary(model: Identification, ip_errors: list[float]) -> dic
 
 def run_experiments(only: Iterable[str] = ALL, *, model: Identification | None = None,
                     duration_scale: float = 1.0, options: ControllerOptions | None = None,
-                    plots_dir: "str | Path | None" = None,
                     progress: Callable[[str], None] | None = None) -> dict:
     """Run the selected CV experiments; returns the JSON structure of ``control-experiments``."""
+    return run_experiments_with_runs(only, model=model, duration_scale=duration_scale, options=options,
+                                     progress=progress)[0]
+
+
+def run_experiments_with_runs(only: Iterable[str] = ALL, *, model: Identification | None = None,
+                              duration_scale: float = 1.0, options: ControllerOptions | None = None,
+                              progress: Callable[[str], None] | None = None) -> tuple[dict, dict]:
+    """:func:`run_experiments` and the runs behind it: ``(result, runs)``, ``runs`` per experiment
+    (``"IP"`` and each CV) what :func:`sma_mujoco.viz.control_plots.all_plots` draws."""
     say = progress or (lambda _m: None)
     only = [o.upper() for o in only]
     bad = [o for o in only if o not in ALL]
@@ -467,12 +474,7 @@ def run_experiments(only: Iterable[str] = ALL, *, model: Identification | None =
         res, runs = getattr(bench, name.lower())()
         out[name] = res
         all_runs[name] = runs
-    if plots_dir is not None:
-        from sma_mujoco.viz import control_plots as plots
-
-        for p in plots.all_plots(all_runs, Path(plots_dir)):
-            say(f"wrote {p}")
-    return jsonable(out)
+    return jsonable(out), all_runs
 
 
 def format_table(result: dict) -> str:

@@ -56,6 +56,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
+from sma_mujoco import interrupts, progress
+
 BACKENDS = ("local", "ray")
 # Imported once by the forkserver, so that every worker starts with them loaded.
 WORKER_PRELOAD = ("sma_mujoco.studies._worker_signals", "numpy", "mujoco", "sma_mujoco.bundle.callbacks",
@@ -94,7 +96,7 @@ def prepare_worker() -> None:
     """Once per process, before simulating: our SMA callbacks as MuJoCo's (process-global)."""
     global _worker_ready
     if not _worker_ready:
-        from sma_mujoco.bundle import callbacks
+        from sma_mujoco.bundle import callbacks  # heavy: numba; the parent process may never simulate
 
         callbacks.install()
         _worker_ready = True
@@ -271,8 +273,6 @@ class Pool:
             ctx.set_forkserver_preload(list(WORKER_PRELOAD))
             self._executor = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx,
                                                     initializer=_init_local_worker, initargs=(os.getpid(),))
-            from sma_mujoco import interrupts
-
             self._hook = interrupts.on_hard_stop(self.terminate)
         return self._executor
 
@@ -292,11 +292,9 @@ class Pool:
 
     def close(self) -> None:
         if self._executor is not None:
-            from sma_mujoco import interrupts
-
             if interrupts.requested() and getattr(self._executor, "_pending_work_items", None):
-                interrupts.notice("waiting for the worker processes to finish their case "
-                                  "(press Ctrl-C again to stop at once)")
+                progress.notice("waiting for the worker processes to finish their case "
+                                "(press Ctrl-C again to stop at once)")
             self._executor.shutdown(wait=True, cancel_futures=True)
             self._executor = None
             self._forget_hook()
@@ -320,8 +318,6 @@ class Pool:
 
     def _forget_hook(self) -> None:
         if self._hook is not None:
-            from sma_mujoco import interrupts
-
             interrupts.remove_hard_stop(self._hook)
             self._hook = None
 
@@ -346,8 +342,6 @@ class Pool:
             yield from self._imap_ray(fn, cases)
 
     def _imap_local(self, fn, cases) -> Iterator[CaseResult]:
-        from sma_mujoco import interrupts
-
         ex = self._local_executor()
         futures = {ex.submit(_run_one, fn, k, case): k for k, case in enumerate(cases)}
         pending = set(futures)
@@ -367,8 +361,8 @@ class Pool:
             interrupts.acknowledge()
             running = [f for f in pending if not f.cancel()]
             if running:
-                interrupts.notice(f"stopping: waiting for {len(running)} running case(s) to finish "
-                                  "(press Ctrl-C again to stop at once)")
+                progress.notice(f"stopping: waiting for {len(running)} running case(s) to finish "
+                                "(press Ctrl-C again to stop at once)")
                 for fut in cf.as_completed(running):
                     if not fut.cancelled() and fut.exception() is None:
                         yield fut.result()
