@@ -73,7 +73,7 @@ class Progress:
         self.tty = sys.stderr.isatty() if tty is None else tty
         self.bar = None
         if self.tty:
-            from tqdm import tqdm
+            from tqdm import tqdm  # only on a terminal: a bar (a log line needs no tqdm)
 
             self.bar = tqdm(total=self.total, desc=desc, unit=unit or "it", file=sys.stderr, dynamic_ncols=True,
                             leave=False,

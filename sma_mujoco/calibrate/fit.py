@@ -34,6 +34,7 @@ from scipy.optimize import least_squares
 
 from sma_mujoco.calibrate.parameters import DEFAULT_FREE, PARAMETERS, Parameter, cp_ratio
 from sma_mujoco.calibrate.traces import Trace
+from sma_mujoco.studies.parallel import Pool
 from sma_mujoco.testbed.rig import SAMPLE_HZ, RigConfig, Testbed
 from sma_mujoco.wire.materials import PRESETS, WireMaterial, get_material
 
@@ -257,8 +258,6 @@ def calibrate(problem: Problem, *, name: str, fixed: dict[str, str] | None = Non
               max_iterations: int = 30, progress: Callable[[str], None] | None = None) -> Calibration:
     """Fit ``problem.free`` (module docstring); the calibrated material is called ``name``;
     ``fixed``: why each parameter not fitted is fixed (:func:`free_parameters`)."""
-    from sma_mujoco.studies.parallel import Pool
-
     say = progress or (lambda _msg: None)
     x0 = problem.x0()
     lo, hi = problem.bounds()

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sma_mujoco.io import atomic_path
+
 REQUIRED = ("time_s", "current_a", "strain_pct")
 OPTIONAL = ("temperature_c", "force_n", "voltage_v")
 STRAIN_RANGE_PCT = (-1.0, 10.0)
@@ -142,8 +144,6 @@ def _check_row(path: Path, line: int, row: dict, rows: list, max_current_a: floa
 
 def write_trace(path: "str | Path", trace: Trace) -> Path:
     """Write a trace as CSV (the format :func:`read_trace` reads), atomically."""
-    from sma_mujoco.io import atomic_path
-
     cols = [("time_s", trace.t), ("current_a", trace.current_a), ("strain_pct", trace.strain * 100.0)]
     cols += [(_COLUMN_OF[k], getattr(trace, k)) for k in ("temp_c", "force_n", "voltage_v")
              if getattr(trace, k) is not None]

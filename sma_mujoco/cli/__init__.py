@@ -11,22 +11,22 @@ are answered at once.  No library module imports this package.
 from __future__ import annotations
 
 import contextlib
-import importlib
 import os
 import signal
 import sys
 import warnings
 
 from sma_mujoco import interrupts, progress
+from sma_mujoco.cli import (bench, calibrate, characterize, demo, explore, identify, limits, replay, rollout, size,
+                            sweep, tipforce, view)
 from sma_mujoco.cli.args import Parser, material_arg  # noqa: F401  (material_arg: the type tests use)
 from sma_mujoco.cli.common import bundle_identifications  # noqa: F401  (used by tests and scripts)
 from sma_mujoco.io import remove_open_temporaries
 from sma_mujoco.viz import gl
 
 #: The modules of the sub-commands, each with ``add_cli(subparsers)``, in --help order.
-COMMAND_MODULES = tuple(f"sma_mujoco.cli.{name}" for name in (
-    "characterize", "demo", "size", "identify", "rollout", "limits", "tipforce", "replay", "view", "bench",
-    "sweep", "explore", "calibrate"))
+COMMAND_MODULES = (characterize, demo, size, identify, rollout, limits, tipforce, replay, view, bench, sweep, explore,
+                   calibrate)
 
 
 def build_parser() -> Parser:
@@ -38,8 +38,8 @@ def build_parser() -> Parser:
         epilog="Ctrl-C (or SIGTERM) stops a command cleanly and keeps what finished; a second one stops "
                "it at once.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).add_cli(sub)
+    for module in COMMAND_MODULES:
+        module.add_cli(sub)
     return parser
 
 

@@ -13,7 +13,8 @@ from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.finger import trajectories
 from sma_mujoco.io import check_output_dir, check_output_file, write_json_atomic
 from sma_mujoco.viz import gl
-from sma_mujoco.viz.video_options import CAMERAS, DEFAULT_CAMERA, DEFAULT_FPS, DEFAULT_SIZE, check_video_path, parse_size
+from sma_mujoco.viz.video_options import (CAMERAS, DEFAULT_CAMERA, DEFAULT_FPS, DEFAULT_SIZE, check_video_path,
+                                          parse_size)
 
 
 def add_cli(sub) -> None:

@@ -101,6 +101,17 @@ class Profile:
         return self._out
 
 
+class WithoutHeat:
+    """A policy ``(t, strain_ref, strain_measured)`` (one that does not use the reference's expected
+    heat, ``heat_expected``) called with the loop's four arguments."""
+
+    def __init__(self, policy):
+        self.policy = policy
+
+    def __call__(self, t, strain_ref, strain_measured, heat_expected):
+        return self.policy(t, strain_ref, strain_measured)
+
+
 # ----------------------------------------------------------------------------- the loop
 def _rows(values, steps: int, bundles: int, dtype, name: str) -> list:
     """One row per step (views made once, before the loop); ``None``: zeros / False."""

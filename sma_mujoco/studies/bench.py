@@ -33,12 +33,17 @@ import time
 
 import mujoco
 import numpy as np
+from mujoco import batch as mjbatch
+from mujoco import rollout as mj_rollout
 from numba import njit
 
 from sma_mujoco import finger
 from sma_mujoco.control import Controller, artifacts
 from sma_mujoco.finger.model import set_bias_springs
-from sma_mujoco.studies import rollout
+from sma_mujoco.io import jsonable
+from sma_mujoco.sim.batch import check_threads
+from sma_mujoco.studies import parallel, rollout
+from sma_mujoco.tasks import finger_grip
 from sma_mujoco.wire import preisach
 from sma_mujoco.wire.materials import FLEXINOL_150UM
 
@@ -46,8 +51,6 @@ from sma_mujoco.wire.materials import FLEXINOL_150UM
 def _motor_model(posture: str, params: finger.FingerParams) -> mujoco.MjModel:
     """The task's finger and scene with ideal tension sources instead of SMA bundles,
     and the same bias springs."""
-    from sma_mujoco.tasks import finger_grip
-
     spec = finger.build_spec(params, scene=True)
     finger_grip._scene_editor(finger_grip.grip_object(posture))(spec)
     finger.add_bundles(spec, params, "motor")
@@ -59,8 +62,6 @@ def _motor_model(posture: str, params: finger.FingerParams) -> mujoco.MjModel:
 def _record_tensions(posture: str, pace: str, identifications) -> tuple[np.ndarray, np.ndarray]:
     """Re-run the (deterministic) closed loop through the simulation loop, sampled at every
     physics step (the command held for 10 ms), for the bundle tensions; and the initial state."""
-    from sma_mujoco.tasks import finger_grip
-
     env = finger_grip.load(posture, pace)
     env.reset()
     m, d = env.physics.model.ptr, env.physics.data.ptr
@@ -76,8 +77,6 @@ class _BareReplay:
     """The motor model replaying recorded tensions through ``mujoco.rollout``."""
 
     def __init__(self, posture: str, pace: str, identifications, params: finger.FingerParams):
-        from mujoco import rollout as mj_rollout
-
         tensions, _ = _record_tensions(posture, pace, identifications)
         self.model = _motor_model(posture, params)
         self.data = mujoco.MjData(self.model)
@@ -154,8 +153,6 @@ def preisach_call_us(calls: int = 200_000, repeats: int = 5) -> tuple[float, flo
 
 def batch_figures(n: int, workers: int | None, posture: str, pace: str) -> dict:
     """N grip cycles (seeds 0..N-1) sequentially and with the parallel runner."""
-    from sma_mujoco.studies import parallel
-
     workers = workers or os.cpu_count() or 1
     cases = [{"posture": posture, "pace": pace, "controller": "apid", "seed": s} for s in range(n)]
     for case in cases[:1]:
@@ -181,8 +178,6 @@ class _BareBatch:
     """The motor model replaying the recorded tensions in a ``mujoco.batch.Batch`` of nsim."""
 
     def __init__(self, bare: _BareReplay, nsim: int, threads: int):
-        from mujoco import batch as mjbatch
-
         spec = mujoco.mjtState.mjSTATE_INTEGRATION
         state = np.empty(mujoco.mj_stateSize(bare.model, spec))
         mujoco.mj_setState(bare.model, bare.data, bare.state0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
@@ -204,8 +199,6 @@ class _BareBatch:
 
 def _closed_batch_us(posture: str, pace: str, identifications, nsim: int, threads: int):
     """Loop time per physics step of one finger, ``nsim`` copies of the cycle on the batch engine; the traces."""
-    from sma_mujoco.tasks import finger_grip
-
     done = rollout.run_episodes([(posture, pace)] * nsim, identifications=identifications, threads=threads,
                                 release_tail_s=0.0)
     traces = [t for t, _cycle in done]
@@ -244,7 +237,7 @@ def fingers_figures(nsims, threads: int, posture: str, pace: str, repeats: int, 
 
 
 def _strip(row: dict) -> dict:
-    from sma_mujoco.io import jsonable  # NaN → None, so that equal NaNs compare equal
+    # jsonable: NaN → None, so that equal NaNs compare equal
     return jsonable({k: v for k, v in row.items() if k not in ("wall_s", "worker")})
 
 
@@ -284,8 +277,6 @@ def run_bench(posture: str = "cylindrical", pace: str = "fast", repeats: int = 7
            "realtime_factor": bare.model.opt.timestep * 1e6 / sma_us,
            "preisach_forward_us": fwd_us, "preisach_inverse_us": inv_us}
     if fingers:
-        from sma_mujoco.sim.batch import check_threads
-
         out["fingers"] = fingers_figures(sorted(set(fingers)), check_threads(threads), posture, pace, repeats, bare,
                                          identifications, say)
     if batch > 0:

@@ -36,11 +36,14 @@ import json
 import math
 from typing import Callable
 
-import mujoco
 import numpy as np
 
 from sma_mujoco import finger, sim
+from sma_mujoco.control.artifacts import load_bundle_identifications
+from sma_mujoco.control.controller import Controller
 from sma_mujoco.finger import trajectories
+from sma_mujoco.sim.batch import run_batch
+from sma_mujoco.tasks import finger_grip
 
 SETTLE_S = 2.0
 MAX_FORM_S = 6.0
@@ -62,10 +65,6 @@ def bundle_limits(params: finger.FingerParams = finger.FingerParams(), identific
     reaches each angle, the release (0 A until within 2° of open, or ``MAX_RELEASE_S``).  The six
     formations, then the releases, run at once on the batch engine (``threads``; identical to one
     at a time, ``docs/model.md`` §10.8)."""
-    from sma_mujoco.control.artifacts import load_bundle_identifications
-    from sma_mujoco.control.controller import Controller
-    from sma_mujoco.tasks import finger_grip
-
     identifications = identifications if identifications is not None else load_bundle_identifications(params)
     env = finger_grip.load("fully_closed", "fast", params=params)  # the free finger: no object, thumb aside
     physics = env.physics
@@ -87,7 +86,6 @@ def bundle_limits(params: finger.FingerParams = finger.FingerParams(), identific
         sim.run(plant, preheat if warm else off, n_settle, substeps=n_sub,
                 heat_expected=np.ones((n_settle, 3), dtype=bool), validate=check)
         settled[warm] = sim.copy_state(m, d)
-    from sma_mujoco.sim.batch import run_batch
 
     goals = [{p: float(a[j]) for p, a in targets.items()} for j in range(3)]
     # formation: the 3 bundles × (cold, preheated) at once on the batch engine, each plant its own data
@@ -188,6 +186,16 @@ def cached(params: finger.FingerParams = finger.FingerParams(), identifications=
     if key not in _CACHE:
         _CACHE[key] = limits(params, identifications, threads=threads)  # threads change no result
     return _CACHE[key]
+
+
+def annotate_limits(row: dict, cycles: list[dict]) -> dict:
+    """Add the physical limits of the row's grip cycle (:func:`limits`) to a rollout row."""
+    c = next((c for c in cycles if c["posture"] == row["posture"] and c["pace"] == row["pace"]), None)
+    if c is not None:
+        row.update({"formation_min_s": c["formation_min_s"], "release_min_s": c["release_min_s"],
+                    "formation_feasible": c["formation_feasible"], "release_feasible": c["release_feasible"],
+                    "release_shortfall_s": c["release_shortfall_s"]})
+    return row
 
 
 def format_table(result: dict) -> str:

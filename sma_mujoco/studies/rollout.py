@@ -15,75 +15,33 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from dataclasses import dataclass, field
-from functools import cached_property
 from pathlib import Path
 from typing import Callable, Iterable
 
+import mujoco
 import numpy as np
 from numba import njit
 
-from sma_mujoco import finger, sim
+from sma_mujoco import finger, interrupts, sim
 from sma_mujoco.bundle.readout import check_clamps
 from sma_mujoco.control import controller as ctl
 from sma_mujoco.control.artifacts import load_bundle_identifications
 from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.finger import trajectories
-from sma_mujoco.sim import metrics
+from sma_mujoco.sim.batch import run_batch
+from sma_mujoco.sim.grip import OPEN_TOL_DEG, GripTrace, summarize
 from sma_mujoco.sim.loop import input_row_bytes
 from sma_mujoco.sim.trace import Layout, Trace, check_fits
+from sma_mujoco.studies import limits
+from sma_mujoco.tasks import finger_grip
+from sma_mujoco.viz import render, replay
 from sma_mujoco.wire.materials import WireMaterial
 
 CONTROLLERS = KINDS
 
 
 # ----------------------------------------------------------------------------- the loop
-@dataclass
-class GripTrace:
-    """A grip cycle's view of the simulation loop's :class:`~sma_mujoco.sim.Trace`: the samples
-    after each control step (the trace's row 0, the start, left out), with the references at
-    the sample times: ``t`` (n,), and (n, 3) per bundle/joint unless noted; contact forces (n, 4).
-    Angles in degrees, strains in percent, currents in A, power in W, temperatures in °C."""
-
-    trace: Trace = field(repr=False)
-    t: np.ndarray = field(repr=False)
-    q_ref_deg: np.ndarray = field(repr=False)
-    strain_ref_pct: np.ndarray = field(repr=False)
-    cycle_end_s: float = math.nan  # end of the grip cycle; samples after it are the release tail
-
-    @cached_property
-    def q_deg(self) -> np.ndarray:
-        return np.degrees(self.trace.q_rad[1:])
-
-    @cached_property
-    def strain_pct(self) -> np.ndarray:
-        return self.trace.strain[1:] * 100
-
-    @property
-    def current_a(self) -> np.ndarray:
-        return self.trace.current_a[1:]
-
-    @property
-    def power_w(self) -> np.ndarray:
-        """I²R of the bundle over each step, R from the phase at its end (``BundleReadout.power_at``)."""
-        return self.trace.power_w[1:]
-
-    @property
-    def temp_c(self) -> np.ndarray:
-        return self.trace.temp_c[1:]
-
-    @property
-    def contact_n(self) -> np.ndarray:
-        return self.trace.contact_n[1:]
-
-    @property
-    def loop_wall_s(self) -> float:
-        """Wall time of the stepping loop (for the benchmark; not a result)."""
-        return self.trace.loop_wall_s
-
-
 RELEASE_TAIL_S = 10.0   # how long a rollout goes on after the reference release, to measure the release lag
-OPEN_TOL_DEG = 2.0      # "open": every joint within 2° of the extended posture
 
 
 class _OpenAfter:
@@ -105,22 +63,10 @@ def _all_open(q, row, tol):
     return True
 
 
-class _WithoutHeat:
-    """A policy ``(t, strain_ref, strain_measured)`` called with the loop's four arguments."""
-
-    def __init__(self, policy):
-        self.policy = policy
-
-    def __call__(self, t, strain_ref, strain_measured, heat_expected):
-        return self.policy(t, strain_ref, strain_measured)
-
-
 def control_instants(env, release_tail_s: float = RELEASE_TAIL_S) -> tuple[np.ndarray, float, int, int]:
     """A reset grip-task environment's control instants [s] (the cycle at 100 Hz, then at most
     ``release_tail_s`` of release tail), the control period [s], the physics steps per control
     step and the control steps of the cycle itself."""
-    from sma_mujoco.tasks import finger_grip
-
     timestep = env.physics.model.ptr.opt.timestep
     n_sub = int(round(finger_grip.CONTROL_TIMESTEP_S / timestep))
     dt_ctrl = n_sub * timestep
@@ -169,8 +115,6 @@ def load_episode(posture: str, pace: str, controller: str = "apid", *, seed: int
                  identifications=None, policy=None, disturbance=None, **task_kwargs):
     """The grip task's environment and the policy of :func:`run_episode`, both reset: ``(env, policy)``,
     the policy taking the loop's four arguments (:func:`simulate`)."""
-    from sma_mujoco.tasks import finger_grip
-
     env = finger_grip.load(posture, pace, params=params, random=seed, **task_kwargs)
     if policy is None:
         opts = options or ctl.ControllerOptions(seed=seed)
@@ -182,7 +126,7 @@ def load_episode(posture: str, pace: str, controller: str = "apid", *, seed: int
     if hasattr(policy, "reset"):
         policy.reset()
     if not getattr(policy, "uses_heat_expected", False):
-        policy = _WithoutHeat(policy)
+        policy = sim.WithoutHeat(policy)
     return env, policy
 
 
@@ -207,8 +151,6 @@ EPISODE_ROW_BYTES = 600
 
 def episode_steps(cycle_s: float, release_tail_s: float = RELEASE_TAIL_S) -> int:
     """Control steps of a grip cycle of ``cycle_s`` followed by at most ``release_tail_s`` of release tail."""
-    from sma_mujoco.tasks import finger_grip
-
     dt = finger_grip.CONTROL_TIMESTEP_S
     return int(round(cycle_s / dt)) + int(round(release_tail_s / dt))
 
@@ -222,8 +164,6 @@ def check_episode(posture: str, pace: str, *, params: finger.FingerParams = fing
     a controller told another rate would integrate with the wrong period), and a cycle whose
     trace would not fit in memory (:func:`sim.trace.check_fits`; ``workers`` runs at once).
     ``keys``: the prefix of the setting names in the messages (``"task."`` in a sweep)."""
-    from sma_mujoco.tasks import finger_grip
-
     if not (isinstance(release_tail_s, (int, float)) and release_tail_s >= 0 and math.isfinite(release_tail_s)):
         raise ValueError(f"{keys}release_tail_s must be a finite number ≥ 0, got {release_tail_s!r}")
     task = finger_grip.GripTask(posture, pace, params=params, **task_kwargs)
@@ -276,8 +216,6 @@ def run_episode(posture: str, pace: str, controller: str = "apid", *, seed: int 
     hooks = []
     with contextlib.ExitStack() as stack:
         if rrd_path is not None:
-            from sma_mujoco.viz import replay
-
             t_ctrl, dt_ctrl, _, _ = control_instants(env, release_tail_s)
             ref_at_sample = task.reference(t_ctrl + dt_ctrl)  # samples are taken after each control step
             q_ref_deg = np.degrees(ref_at_sample.joint_angles)
@@ -305,8 +243,6 @@ def run_episode(posture: str, pace: str, controller: str = "apid", *, seed: int 
 
 def _layout_key(model) -> tuple:
     """Plants of equal key share one MjData layout (a grip object adds a geom)."""
-    import mujoco
-
     return (mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_INTEGRATION), model.nu, model.ngeom, model.nbody,
             model.nsensordata, model.opt.timestep)
 
@@ -324,9 +260,6 @@ def run_episodes(cases: list[tuple[str, str]], controller: str = "apid", *, seed
     batches.  ``on_done(i, trace, cycle)`` as each case finishes; interrupted (Ctrl-C), the
     exception propagates after the finished cases were passed to ``on_done``.  Returns one
     ``(GripTrace, GripCycle)`` per case."""
-    from sma_mujoco.sim.batch import run_batch
-    from sma_mujoco.tasks import finger_grip
-
     for p, s in cases:  # before anything is built (what run_episode refuses)
         check_episode(p, s, params=params, options=options, release_tail_s=release_tail_s, workers=len(cases),
                       **task_kwargs)
@@ -368,47 +301,6 @@ def run_episodes(cases: list[tuple[str, str]], controller: str = "apid", *, seed
     return results
 
 
-def summarize(trace: GripTrace, cycle, posture: str, pace: str, controller: str) -> dict:
-    """The rollout row of the JSON, measured from the trace (per phase; ``docs/model.md`` §10)."""
-    b = cycle.boundaries_s  # settle, form, hold, release, end
-    target = np.array(trajectories.posture(posture).angles_deg)
-    t_all = trace.t
-    c = t_all <= b[4] + 1e-9  # the cycle itself (the release tail only feeds the release lag)
-    t, q, q_ref = t_all[c], trace.q_deg[c], trace.q_ref_deg[c]
-    power = trace.power_w[c].sum(axis=1)
-    form = (t >= b[1]) & (t <= b[3])
-    hold = (t >= b[2]) & (t < b[3])
-    joints = lambda v: dict(zip(finger.JOINTS, map(float, v)))  # noqa: E731
-    row = {"posture": posture, "pace": pace, "controller": controller,
-           "formation_time_s": metrics.formation_time_s(t, q, target, b[1], b[3]),
-           "tracking_delay_s": metrics.tracking_delay_s(t, q_ref, q, b[1], b[2]),
-           "rmse_deg": joints(metrics.rmse(q, q_ref)),
-           "rmse_form_deg": joints(metrics.window_rmse(t, q, q_ref, b[1], b[2])),
-           "rmse_hold_deg": joints(metrics.window_rmse(t, q, q_ref, b[2], b[3])),
-           "rmse_form_hold_deg": joints(metrics.window_rmse(t, q, q_ref, b[1], b[3])),
-           "rmse_release_deg": joints(metrics.window_rmse(t, q, q_ref, b[3], b[4] + 1e-9)),
-           "release_lag_s": metrics.release_lag_s(t_all, trace.q_deg, b[4], OPEN_TOL_DEG),
-           "release_tail_s": float(t_all[-1] - b[4]),
-           "rmse_strain_pct": joints(metrics.rmse(trace.strain_pct[c], trace.strain_ref_pct[c])),
-           "overshoot_deg": metrics.overshoot_deg(q[form], np.zeros(3), target),
-           "overshoot_hold_deg": metrics.overshoot_deg(q[hold], np.zeros(3), target),
-           "peak_power_w": float(np.max(power)),
-           "energy_j": metrics.energy_j(t, power),
-           "max_wire_temp_c": float(np.max(trace.temp_c[c])),
-           "max_wire_temp_hold_c": float(np.max(trace.temp_c[c][hold]))}
-    return row
-
-
-def annotate_limits(row: dict, cycles: list[dict]) -> dict:
-    """Add the physical limits of the row's grip cycle (:mod:`sma_mujoco.studies.limits`) to a rollout row."""
-    c = next((c for c in cycles if c["posture"] == row["posture"] and c["pace"] == row["pace"]), None)
-    if c is not None:
-        row.update({"formation_min_s": c["formation_min_s"], "release_min_s": c["release_min_s"],
-                    "formation_feasible": c["formation_feasible"], "release_feasible": c["release_feasible"],
-                    "release_shortfall_s": c["release_shortfall_s"]})
-    return row
-
-
 def _one_of_many(k, n, p, s, path, controller, seed, params, identifications, plots_dir, progress, bar, options=None,
                  task_kwargs=None, video=None) -> dict:
     """One case of :func:`run_many` on the one-finger loop (a recorded or filmed case): the episode, its row."""
@@ -417,7 +309,6 @@ def _one_of_many(k, n, p, s, path, controller, seed, params, identifications, pl
     t0 = time.perf_counter()
     watchers = []
     if video is not None:
-        from sma_mujoco.viz import render
         watchers.append(render.GripVideo(video["path"], camera=video.get("camera", render.DEFAULT_CAMERA),
                                          fps=video.get("fps", render.DEFAULT_FPS),
                                          size=video.get("size", render.DEFAULT_SIZE), title=f"{p} / {s} / {controller}"))
@@ -439,7 +330,7 @@ def _row_of(k, n, p, s, trace, cycle, path, controller, params, plots_dir, progr
         row["video"] = watchers[0].summary
     row["wall_s"] = wall_s
     if plots_dir is not None:
-        from sma_mujoco.viz import plots
+        from sma_mujoco.viz import plots  # heavy: matplotlib, only with plots_dir
         plots.grip_cycle(trace, cycle, f"{p} / {s} / {controller}", Path(plots_dir) / f"grip_{p}_{s}_{controller}.png")
     if bar is not None:
         bar.advance(1)
@@ -500,8 +391,6 @@ def run_many(postures: Iterable[str], paces: Iterable[str], controller: str = "a
     lim = None
     try:
         if with_limits:
-            from sma_mujoco.studies import limits
-
             if progress:
                 progress("physical limits of the design (bang-bang formation, natural release)")
             lim = limits.cached(params, identifications, threads=threads)
@@ -509,7 +398,7 @@ def run_many(postures: Iterable[str], paces: Iterable[str], controller: str = "a
 
         def keep(i: int, row: dict) -> None:
             if lim is not None:
-                annotate_limits(row, lim["cycles"])
+                limits.annotate_limits(row, lim["cycles"])
             done[i] = row
 
         # a recorded or filmed case needs the one-finger loop's per-sample hook; so does a lone case,
@@ -537,8 +426,6 @@ def run_many(postures: Iterable[str], paces: Iterable[str], controller: str = "a
             run_episodes([cases[i] for i in batched], controller, seed=seed, params=params, options=options,
                          identifications=identifications, threads=threads, on_done=finished, **task_kwargs)
     except KeyboardInterrupt as exc:
-        from sma_mujoco import interrupts
-
         interrupts.acknowledge()
         rows = [done[i] for i in sorted(done)]
         left = [f"{a}/{b}" for i, (a, b) in enumerate(cases) if i not in done]

@@ -95,8 +95,9 @@ One module per job:
   case → the model's objects, its :class:`Disturbance`);
 * :mod:`.store`  — :class:`ResultStore` (``results.jsonl`` / ``results.csv``, resume);
 * :mod:`.run`    — :func:`run_case`, :func:`run_sweep` (the identifications and the
-  scheduler), :func:`estimate_s`;
-* :mod:`.cli`    — ``sma-finger sweep``.
+  scheduler), :func:`estimate_s`.
+
+The command ``sma-finger sweep`` is :mod:`sma_mujoco.cli.sweep`.
 """
 from sma_mujoco.studies.sweep.cases import (
            ID_DIGITS,
