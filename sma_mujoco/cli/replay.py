@@ -22,7 +22,7 @@ def add_cli(subparsers) -> None:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    # heavy: rerun-sdk and numpy, deferred so --help is instant
+    # heavy: MuJoCo (and rerun-sdk to read the file), deferred so --help is instant
     from sma_mujoco.viz.replay import TIMELINE, _has_display, _viewer_command, sample_counts
 
     path = Path(args.path)

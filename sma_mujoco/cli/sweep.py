@@ -8,7 +8,6 @@ from sma_mujoco import interrupts, progress
 from sma_mujoco.cli.args import add_material_argument, positive_int
 from sma_mujoco.io import check_output_dir
 from sma_mujoco.studies import parallel
-from sma_mujoco.studies.parallel import BACKENDS
 
 #: Above this many cases to run, the sweep wants ``--yes`` (after printing an estimate).
 CONFIRM_ABOVE_CASES = 1000
@@ -24,7 +23,7 @@ def add_cli(sub) -> None:
     p.add_argument("--workers", type=positive_int, default=None, metavar="W",
                    help="worker processes (default: every CPU)")
     p.add_argument("--out", metavar="DIR", help="output directory (default: runs/sweeps/<config name>)")
-    p.add_argument("--backend", choices=BACKENDS, default="local", help="local processes or Ray")
+    p.add_argument("--backend", choices=parallel.BACKENDS, default="local", help="local processes or Ray")
     p.add_argument("--address", metavar="ADDR", help="Ray cluster address (with --backend ray)")
     add_material_argument(p, "the wire of the cases whose design sets no material")
     p.add_argument("--retry-errors", action="store_true", help="rerun the cases that ended in an error")
