@@ -66,3 +66,8 @@ def test_characterize_json_keys(tmp_path):
     assert hot["300um"]["over_safe"] and hot["300um"]["max_c"] > hot["300um"]["safe_c"]
     assert not hot["150um"]["over_safe"]
     assert "warning: 300um wires reached" in rc.stderr
+
+
+def test_warnings_are_one_line_each_on_the_command_line():
+    line = cli._warning_line(UserWarning("a\nlong   text"), UserWarning, "x.py", 3)
+    assert line == "warning: UserWarning: a long text\n"

@@ -97,3 +97,15 @@ def test_a_binary_file_names_the_file(tmp_path):
     f.write_bytes(b"\xff\xfe\x00\x81" * 64)
     with pytest.raises(ValueError, match=f"{f}: not a TOML file"):
         load_material(f)
+
+
+def test_overheating_is_reported_per_material():
+    from sma_mujoco.testbed import TemperatureWatch, Testbed
+    from sma_mujoco.wire.materials import FLEXINOL_300UM
+
+    with TemperatureWatch() as watch:
+        Testbed(wires=1, material=FLEXINOL_300UM).run(1.75, 8.0)
+        Testbed(wires=1).run(0.4, 3.0)
+    r = watch.report()
+    assert r["300um"]["over_safe"] and r["300um"]["max_c"] > r["300um"]["safe_c"] == 150.0
+    assert not r["150um"]["over_safe"] and r["150um"]["max_c"] > 60

@@ -1,12 +1,21 @@
 """Every output path is checked before the work: an empty path is an error (not the
 current directory, not "write nothing"), and nothing a command is given may land in the
 shipped directories (the package ``sma_mujoco/`` with its data, ``models/``, ``tasks/``).
-One line on stderr naming the option, exit 2, no output on stdout, nothing written."""
+One line on stderr naming the option, exit 2, no output on stdout, nothing written.
+
+Files are written atomically: a temporary beside the target renamed onto it, never left
+behind by an interrupt or by a writer that died (``sma_mujoco.io``)."""
+import hashlib
+import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
 from sma_mujoco import cli, io, resources
+from sma_mujoco.resources import data_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = """[sweep]
@@ -64,6 +73,11 @@ def scratch(tmp_path, monkeypatch):
 
 def _tree(d: Path) -> set:
     return {str(p.relative_to(d)) for p in d.rglob("*")}
+
+
+def _package_hash() -> str:
+    return hashlib.sha256(b"".join(p.name.encode() + p.read_bytes()
+                                   for p in sorted(data_dir().iterdir()) if p.is_file())).hexdigest()
 
 
 def _shipped_tree() -> set:
@@ -128,3 +142,58 @@ def test_the_library_writer_may_still_write_a_shipped_artifact(tmp_path, monkeyp
         io.check_output_file(tmp_path / "x.json", "--out")
     io.write_json_atomic(tmp_path / "x.json", {"a": 1})
     assert (tmp_path / "x.json").read_text().startswith("{")
+
+
+# ----------------------------------------------------------------------------- what is shipped
+@pytest.mark.slow
+def test_identify_never_writes_into_the_package(scratch, capsys):
+    from sma_mujoco.control.cli import default_artifact_path
+    from sma_mujoco.wire.materials import FLEXINOL_150UM
+
+    package = _package_hash()
+    assert default_artifact_path(8, FLEXINOL_150UM) == Path("runs/controllers/controller_8x150um.json")
+    rc, out, err = run_cli(["identify", "--levels", "2"], capsys)
+    assert rc == 0, err
+    written = scratch / "runs" / "controllers" / "controller_8x150um.json"
+    assert written.is_file() and f"wrote {default_artifact_path(8, FLEXINOL_150UM)}" in out
+    assert json.loads(written.read_text())["protocol"]["wire_temperature"]["150um"]["over_safe"] is False
+    rc, _out, err = run_cli(["identify", "--levels", "2"], capsys)
+    assert rc == 2 and "--force" in err  # an existing artifact is not replaced silently
+    assert _package_hash() == package
+
+
+# ----------------------------------------------------------------------------- files left behind
+def test_stale_temporaries_of_dead_writers_are_swept(tmp_path):
+    target = tmp_path / "r.json"
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True, check=True)
+    stale = tmp_path / f".r.json.{dead.stdout.strip()}.abc.json.part"
+    stale.write_text("half")
+    alive = tmp_path / f".r.json.{os.getppid()}.abc.json.part"  # a running writer's: kept
+    alive.write_text("busy")
+    io.write_json_atomic(target, {"a": 1})
+    assert not stale.exists() and alive.exists()
+    assert json.loads(target.read_text()) == {"a": 1}
+
+
+def test_an_interrupted_write_leaves_no_temporary(tmp_path):
+    with pytest.raises(KeyboardInterrupt):
+        with io.atomic_path(tmp_path / "x.json"):
+            raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []
+    tmp = io.new_temporary(tmp_path / "y.rrd")
+    assert tmp.exists()
+    io.remove_open_temporaries()  # what an interrupt and interpreter exit do
+    assert not tmp.exists()
+
+
+def test_check_output_paths_create_nothing(tmp_path):
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(io.OutputPathError, match="is a directory"):
+        io.check_output_file(tmp_path)
+    with pytest.raises(io.OutputPathError, match="is a file"):
+        io.check_output_file(tmp_path / "f" / "x.json")
+    with pytest.raises(io.OutputPathError, match="is a file"):
+        io.check_output_dir(tmp_path / "f")
+    assert io.check_output_dir(tmp_path / "new" / "deeper") == tmp_path / "new" / "deeper"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f"]

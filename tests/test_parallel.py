@@ -109,3 +109,11 @@ def test_ray_backend_without_ray_says_how_to_install_it(monkeypatch):
 def test_bad_runner_arguments_are_errors(kwargs, message):
     with pytest.raises(ValueError, match=message):
         parallel.run_cases(square_but_not_three, [1], **kwargs)
+
+
+@pytest.mark.parametrize("address, message", [("127.0.0.1:1", "cannot reach the Ray cluster at '127.0.0.1:1'"),
+                                              ("nocolon", "expected host:port"),
+                                              ("ray://host:notaport", "expected host:port")])
+def test_an_unreachable_ray_address_fails_fast_with_the_address(address, message):
+    with pytest.raises(ValueError, match=message):
+        parallel.check_ray_address(address)

@@ -4,6 +4,7 @@ import csv
 import inspect
 import json
 import tomllib
+import warnings
 from pathlib import Path
 
 import pytest
@@ -230,3 +231,15 @@ def test_cli_sweep_writes_the_table_and_resumes(tmp_path, capsys):
     bad.write_text("[sweep]\npostures = 'all'\npaces = 'all'\n[base]\ndesign = { wire = 20 }\n")
     assert cli.main(["sweep", str(bad)]) == 2
     assert "unknown design key 'wire'" in capsys.readouterr().err
+
+
+def test_sweep_warnings_are_summarised_once_per_case():
+    from sma_mujoco.studies import sweep
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for _ in range(3):
+            warnings.warn("bundle 'mcp': 3 step(s) clamped", UserWarning)
+        warnings.warn("other", RuntimeWarning)
+    assert sweep.summarize_warnings(caught) == ("UserWarning: bundle 'mcp': 3 step(s) clamped (x3); "
+                                                "RuntimeWarning: other")
