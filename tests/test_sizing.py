@@ -76,11 +76,6 @@ def test_study_design_reported_beside_the_rule(result):
     assert share["dip"] > 2 * max(share["mcp"], share["pip"])
 
 
-def test_default_design_distal_tip_force_exceeds_10_n():
-    """docs/model.md §11.2: 45 DIP wires × 4 N / 1.3 × 2.3 mm / 19 mm ≈ 16.8 N ≥ 10 N."""
-    assert 45 * 4.0 / 1.3 * 0.0023 / 0.019 >= 10.0
-
-
 def test_kinematics_block(result):
     kin = result["kinematics"]
     assert kin["deg_per_full_stroke"]["mcp"] == pytest.approx(kinematics.deg_per_stroke(3.6))

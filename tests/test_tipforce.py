@@ -146,6 +146,13 @@ def cylindrical():
     return {m.phalanx: m for m in (tipforce.measure(DEFAULT, "cylindrical", ph) for ph in tipforce.PHALANGES)}
 
 
+def test_default_design_distal_tip_force_exceeds_10_n(cylindrical):
+    """docs/model.md §11.2: the study's 15/18/45 presses ≥ 10 N at the distal tip of the
+    cylindrical grip within the 45 W budget, as measured at the load cell (not the §11.3 estimate)."""
+    assert cylindrical["distal"].force_n >= 10.0
+    assert sum(m.power_w for m in cylindrical.values()) <= 45.0
+
+
 def test_fatigue_safe_force_is_below_the_blocked_maximum(cylindrical):
     """At Flexinol's long-life stress (172 MPa, Dynalloy) the 15/18/45 design still presses,
     with less than its blocked maximum (the wires then sit at the 226 MPa plateau)."""
