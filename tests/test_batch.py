@@ -4,9 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from sma_mujoco import finger, sim
+from sma_mujoco import sim
 from sma_mujoco.control import Controller, ControllerOptions
-from sma_mujoco.control.artifacts import load_bundle_identifications
 from sma_mujoco.sim.batch import check_threads, default_threads, run_batch
 from sma_mujoco.studies import rollout
 from sma_mujoco.tasks import finger_grip
@@ -16,9 +15,9 @@ SHORT = {"settle_s": 0.3, "hold_s": 0.3}
 CASES = [("cylindrical", "fast"), ("tip_palmar", "fast"), ("fully_closed", "fast")]
 
 
-@pytest.fixture(scope="module")
-def identifications():
-    return load_bundle_identifications(finger.FingerParams())
+@pytest.fixture
+def identifications(bundle_identifications):
+    return bundle_identifications
 
 
 def _one_at_a_time(cases, identifications, options=None, release_tail_s=0.5):

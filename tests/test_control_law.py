@@ -6,8 +6,6 @@ import numpy as np
 import pytest
 
 from sma_mujoco.control import KINDS, Controller, ControllerOptions, load_identification
-from sma_mujoco.finger import FingerParams
-from sma_mujoco.studies.rollout import load_bundle_identifications
 from sma_mujoco.testbed import RigConfig, Testbed
 
 
@@ -16,9 +14,9 @@ def model():
     return load_identification()
 
 
-@pytest.fixture(scope="module")
-def finger_models():
-    return load_bundle_identifications(FingerParams())
+@pytest.fixture
+def finger_models(bundle_identifications):
+    return bundle_identifications
 
 
 def _drive(c, refs, meas, heat=None, t0=0.0):

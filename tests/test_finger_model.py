@@ -28,8 +28,8 @@ def test_xml_geometry_matches_pulley_layout():
         assert spec.geom(name).size[0] == pytest.approx(r)
 
 
-def test_phalanx_masses_and_inertias_follow_table_7_1():
-    model = finger.build_model(actuation="none")
+def test_phalanx_masses_and_inertias_follow_table_7_1(passive_finger_model):
+    model = passive_finger_model
     for body, m, i in (("proximal", 7.79e-3, 4.91e-6), ("intermediate", 3.5e-3, 9.5e-7), ("distal", 3.42e-3, 1.41e-6)):
         assert model.body(body).mass[0] == pytest.approx(m)
         assert model.body(body).inertia[1] == pytest.approx(i)
@@ -37,8 +37,8 @@ def test_phalanx_masses_and_inertias_follow_table_7_1():
     assert model.dof_damping == pytest.approx([1e-4] * 3)
 
 
-def test_dh_forward_kinematics_matches_mujoco_sites():
-    model = finger.build_model(actuation="none")
+def test_dh_forward_kinematics_matches_mujoco_sites(passive_finger_model):
+    model = passive_finger_model
     data = mujoco.MjData(model)
     rng = np.random.default_rng(0)
     lo, hi = model.jnt_range[:, 0], model.jnt_range[:, 1]
@@ -82,8 +82,8 @@ def test_parameters_reach_the_model():
     assert data.ten_length - l0 == pytest.approx(expect, abs=1e-9)
 
 
-def test_default_orientation_flexes_against_gravity():
-    up = finger.build_model(actuation="none")
+def test_default_orientation_flexes_against_gravity(passive_finger_model):
+    up = passive_finger_model
     side = finger.build_model(finger.FingerParams(orientation="palm_side"), actuation="none")
     for model, sign in ((up, 1), (side, 0)):
         data = mujoco.MjData(model)
@@ -92,8 +92,8 @@ def test_default_orientation_flexes_against_gravity():
         assert np.sign(np.round(data.qfrc_bias[0], 9)) == sign
 
 
-def test_bundles_and_sensors_present():
-    model = finger.build_model()
+def test_bundles_and_sensors_present(finger_model):
+    model = finger_model
     assert [model.actuator(i).name for i in range(model.nu)] == ["mcp_bundle", "pip_bundle", "dip_bundle"]
     assert model.actuator_gear[:, 0] == pytest.approx([1 / 1.0, 1 / 1.6, 1 / 1.3])
     names = {model.sensor(i).name for i in range(model.nsensor)}
@@ -102,9 +102,9 @@ def test_bundles_and_sensors_present():
     assert {"proximal_touch", "intermediate_touch", "distal_touch", "tip_touch"} <= names
 
 
-def test_cold_bundles_hold_the_extended_finger():
+def test_cold_bundles_hold_the_extended_finger(finger_model):
     """Bias springs balance the cold wires' rest tension (70 MPa) at qpos0."""
-    model = finger.build_model()
+    model = finger_model
     data = mujoco.MjData(model)
     for _ in range(2000):
         mujoco.mj_step(model, data)
@@ -120,9 +120,9 @@ def test_cold_bundles_hold_the_extended_finger():
     assert force == pytest.approx(rest + [gravity[0] / 0.0023, 0.0, 0.0], rel=0.03)
 
 
-def test_open_loop_mcp_drive_flexes_and_returns():
+def test_open_loop_mcp_drive_flexes_and_returns(finger_model):
     """400 mA on the MCP bundle flexes MCP towards its full stroke; off, it returns."""
-    model = finger.build_model()
+    model = finger_model
     data = mujoco.MjData(model)
     dt = model.opt.timestep
     data.ctrl[:] = [0.4, 0.0, 0.0]
@@ -147,12 +147,12 @@ def _run(model, data, seconds, currents):
     return np.degrees(data.qpos[:3].copy()), peak, low
 
 
-def test_open_loop_drive_all_three_bundles_flexes_and_returns():
+def test_open_loop_drive_all_three_bundles_flexes_and_returns(finger_alone_model):
     """Constant 300 mA on all three bundles: every joint flexes, stays in its range; off
     (natural cooling ≈ 4 s), the finger comes back to within 1° of extended.  Finger alone
     (scene=False): the scene's thumb stands where the tip/palmar pinch closes and would
     catch a finger flexed further."""
-    model = finger.build_model(scene=False)
+    model = finger_alone_model
     data = mujoco.MjData(model)
     lo, hi = np.degrees(model.jnt_range).T
     flexed, peak, low = _run(model, data, 4.0, [0.3, 0.3, 0.3])
@@ -166,10 +166,10 @@ def test_open_loop_drive_all_three_bundles_flexes_and_returns():
     assert all(w.number == 0 for w in data.warning)
 
 
-def test_full_current_on_all_bundles_stays_in_range():
+def test_full_current_on_all_bundles_stays_in_range(finger_alone_model):
     """400 mA on all three: each joint reaches about its full stroke (59, 95, 77°), inside
     the human ranges, and returns after cooling (finger alone)."""
-    model = finger.build_model(scene=False)
+    model = finger_alone_model
     data = mujoco.MjData(model)
     lo, hi = np.degrees(model.jnt_range).T
     flexed, peak, _ = _run(model, data, 4.0, [0.4, 0.4, 0.4])
@@ -193,11 +193,11 @@ def test_joint_limits_overshoot_less_than_2_deg():
     assert np.all(peak > hi - 0.5) and np.all(peak - hi < 2.0), peak - hi   # measured ≈ 0.1–0.5°
 
 
-def test_over_limit_current_is_clamped_and_reported():
+def test_over_limit_current_is_clamped_and_reported(finger_model):
     """Requests above I_max (and below 0) on the three bundles are clamped by the actuator,
     counted in BundleReadout.clamp_counts and reported by check_clamps."""
     from sma_mujoco.bundle.readout import BundleReadout, CurrentLimitWarning, check_clamps, set_currents
-    model = finger.build_model()
+    model = finger_model
     data = mujoco.MjData(model)
     readout = BundleReadout(model)
     with pytest.warns(CurrentLimitWarning):
@@ -219,10 +219,10 @@ def test_over_limit_current_is_clamped_and_reported():
     assert readout.temperature_c(data) == pytest.approx(readout.temperature_c(ref))
 
 
-def test_stable_at_default_timestep():
+def test_stable_at_default_timestep(finger_alone_model):
     """Three bundles switched on and off at the default 0.5 ms step: no instability, no
     MuJoCo warning, finite state, velocities below the human peak ×10 (finger alone)."""
-    model = finger.build_model(scene=False)
+    model = finger_alone_model
     data = mujoco.MjData(model)
     assert model.opt.timestep == pytest.approx(0.0005)
     peak_speed = 0.0

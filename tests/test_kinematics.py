@@ -71,10 +71,10 @@ def test_underactuation_values_eq_7_5_to_7_9():
     assert kinematics.induced_rotation_deg(27.3, 0.004, 0.0023) > ua["pip_from_mcp"]
 
 
-def test_mujoco_tendons_change_only_with_their_own_joint():
+def test_mujoco_tendons_change_only_with_their_own_joint(passive_finger_model):
     """Each tendon wraps its active element (moment arm r) and crosses the proximal joints
     through guides on their axes (moment arm 0): ΔL_j = −r·θ_j exactly."""
-    model = finger.build_model(actuation="none")
+    model = passive_finger_model
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     l0 = data.ten_length.copy()
@@ -84,7 +84,7 @@ def test_mujoco_tendons_change_only_with_their_own_joint():
         assert data.ten_length - l0 == pytest.approx(kinematics.geometric_tendon_change_m(q), abs=1e-12)
 
 
-def test_mujoco_underactuation_below_eq_7_7():
+def test_mujoco_underactuation_below_eq_7_7(passive_finger_model):
     """MuJoCo's induced rotations (bundles locked, proximal joint turned) vs Eq. 7-7…7-9.
 
     The study's passive elements are meant to decouple the joints; the MJCF realises that
@@ -95,7 +95,7 @@ def test_mujoco_underactuation_below_eq_7_7():
     the axis (first order, −r·θ on an axis-centred cylinder, 0 through the axis).
     Figures side by side: models/README.md.
     """
-    model = finger.build_model(actuation="none")
+    model = passive_finger_model
     mj = finger.measured_underactuation_deg(model)
     ua_mcp, ua_pip = kinematics.underactuation_deg(27.3), kinematics.underactuation_deg(0.0, 90.0)
     analytical = {"pip_from_mcp_27_3": ua_mcp["pip_from_mcp"], "dip_from_mcp_27_3": ua_mcp["dip_from_mcp"],

@@ -15,9 +15,9 @@ CURRENTS_A = [0.4, 0.3, 0.4]
 
 
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory):
+def recording(tmp_path_factory, finger_model):
     path = tmp_path_factory.mktemp("rrd") / "open_loop.rrd"
-    model = finger.build_model(finger.FingerParams(), scene=True)
+    model = finger_model
     data = mujoco.MjData(model)
     readout = BundleReadout(model)
     set_currents(readout, data, CURRENTS_A)
@@ -136,12 +136,12 @@ def test_spawn_without_display_says_so(monkeypatch):
         replay.Recorder(model, spawn=True)
 
 
-def test_an_interrupted_recording_leaves_neither_the_file_nor_a_temporary(tmp_path):
+def test_an_interrupted_recording_leaves_neither_the_file_nor_a_temporary(tmp_path, finger_model):
     """Inside ``with Recorder(...)`` an interrupt discards the temporary; a recorder left open
     (the rollout's, when Ctrl-C stops the run) is removed with the interrupt's cleanup."""
     from sma_mujoco import io
 
-    model = finger.build_model(finger.FingerParams(), scene=True)
+    model = finger_model
     data = mujoco.MjData(model)
     with pytest.raises(KeyboardInterrupt):
         with replay.Recorder(model, path=tmp_path / "a.rrd") as rec:
