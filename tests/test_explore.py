@@ -307,6 +307,10 @@ def test_outputs_are_written(tiny_run):
     assert len(table["rollouts"]) == 12 and "limits" in table
 
 
+# a second whole study: in the full suite only. The default run checks both halves of it:
+# the designs drawn for a seed (test_explore_reliability.py, ..._one_worker_is_deterministic)
+# and a design's objectives for a seed (test_rollout.py, test_rollout_is_deterministic_for_a_seed)
+@pytest.mark.slow
 def test_same_seed_and_budget_give_the_same_front(tiny_run, tmp_path):
     cfg, res, _ = tiny_run
     again = explore_run.run(cfg, out=tmp_path / "again", bar=False, top=0)
@@ -366,6 +370,11 @@ def test_the_sole_user_of_a_sqlite_study_fails_every_running_trial(tmp_path):
     assert not st.StudyLock("postgresql://u@h/db").sole
 
 
+# two explore processes end to end: in the full suite only. The default run checks what the
+# resume does with the killed trial in this process (test_a_trial_left_running_by_a_dead_process_is_failed_and_queued_again,
+# test_a_requeued_design_keeps_its_parameters_but_not_the_dead_workers_pid) and that a rerun tops
+# up the budget (test_resume_refuses_another_config_and_tops_up_the_budget)
+@pytest.mark.slow
 def test_resume_after_sigkill_loses_and_repeats_no_completed_trial(tmp_path):
     cfg_path = tmp_path / "tiny.toml"
     cfg_path.write_text(TINY.replace("top = 1", "top = 0"))

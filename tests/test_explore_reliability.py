@@ -5,6 +5,8 @@ The fast tests drive the study layer directly (no simulation); the end-to-end on
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import signal
 import socket
@@ -17,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from sma_mujoco import interrupts
+from sma_mujoco import cli, interrupts
 from sma_mujoco.studies import parallel
 from sma_mujoco.studies.explore import cli as explore_cli
 from sma_mujoco.studies.explore import config, design
@@ -37,9 +39,17 @@ def _cfg(tmp_path: Path, text: str = TINY) -> config.ExploreConfig:
     return config.load(path)
 
 
-def _cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "sma_mujoco.cli", "explore", *map(str, args)], env=ENV,
-                          capture_output=True, text=True, cwd=cwd)
+def _cli(*args, cwd=None) -> subprocess.CompletedProcess:
+    """``sma-finger explore ARGS`` run in this process (``cli.main``, as tests/test_cli_errors.py
+    runs every command's refusals): its exit status and stderr, as a finished process has them.
+    Only refusals come here (nothing is simulated), so no process of its own is needed."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.chdir(cwd or os.getcwd()), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = cli.main(["explore", *map(str, args)])
+        except SystemExit as exc:  # argparse
+            rc = exc.code
+    return subprocess.CompletedProcess(["explore", *map(str, args)], rc, out.getvalue(), err.getvalue())
 
 
 def _one_error_line(p, *needles):

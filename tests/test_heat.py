@@ -15,12 +15,7 @@ def test_energy_balance():
     mat, L = tb.material, tb.config.bundle_length_m
     dt = m.opt.timestep
     mass = mat.mass_kg(L)
-    t0, xi0 = tb.temperature_c(), float(r.austenite_fraction(d)[0])
     e_in = e_out = 0.0
-    for k in range(8000):
-        current = 0.4 if k < 4000 else 0.0
-        tb.step(current)  # P and Q are evaluated at the start of the step, as the kernel does
-    # replay with bookkeeping
     tb.reset(settle_s=0.2)
     t0, xi0 = tb.temperature_c(), float(r.austenite_fraction(d)[0])
     for k in range(8000):
@@ -31,7 +26,7 @@ def test_energy_balance():
         h = heat.h_experimental(dT, tb.config.temp_amb_c, mat.diameter_m, L, mat.h_offset_w_m2k, mat.h_rise_k)
         e_in += current**2 * mat.resistance_ohm(L, xi) * dt
         e_out += h * mat.surface_m2(L) * dT * dt
-        tb.step(current)
+        tb.step(current)  # P and Q are evaluated at the start of the step, as the kernel does
     cp = mat.cp_martensite_j_kgk  # equal phases in the preset, so m·c_p·ΔT is exact
     assert mat.cp_austenite_j_kgk == cp
     stored = mass * cp * (tb.temperature_c() - t0) + mass * mat.latent_heat_j_kg * (float(r.austenite_fraction(d)[0]) - xi0)

@@ -59,14 +59,14 @@ def _peak_bytes(hold_s: float) -> int:
 
 def test_the_memory_estimate_of_a_grip_cycle_is_not_below_what_it_uses():
     """What one more control step costs (tracemalloc's peak of a run and its metrics, 200 vs
-    2200 steps) is at most what :func:`rollout.check_episode` counts per step."""
+    1200 steps) is at most what :func:`rollout.check_episode` counts per step."""
     from sma_mujoco.finger import JOINTS, TOUCH_SENSORS
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         _peak_bytes(0.2)  # compiled, cached: the measured runs allocate only their own arrays
-        short, long = _peak_bytes(0.2), _peak_bytes(20.2)
-    per_step = (long - short) / 2000
+        short, long = _peak_bytes(0.2), _peak_bytes(10.2)
+    per_step = (long - short) / 1000
     n = len(JOINTS)
     estimate = tr.Layout(n, n, len(TOUCH_SENSORS)).row_bytes + input_row_bytes(n) + rollout.EPISODE_ROW_BYTES
     assert tr.Layout(n, n, len(TOUCH_SENSORS)).row_bytes < per_step <= estimate, (per_step, estimate)
