@@ -370,10 +370,11 @@ def test_the_sole_user_of_a_sqlite_study_fails_every_running_trial(tmp_path):
     assert not st.StudyLock("postgresql://u@h/db").sole
 
 
-# two explore processes end to end: in the full suite only. The default run checks what the
-# resume does with the killed trial in this process (test_a_trial_left_running_by_a_dead_process_is_failed_and_queued_again,
-# test_a_requeued_design_keeps_its_parameters_but_not_the_dead_workers_pid) and that a rerun tops
-# up the budget (test_resume_refuses_another_config_and_tops_up_the_budget)
+# two explore processes end to end: in the full suite only. The default run checks, in this
+# process, what the resume does with a killed trial (failed and queued again with its design:
+# test_a_trial_left_running_by_a_dead_process_is_failed_and_queued_again,
+# test_a_requeued_design_keeps_its_parameters_but_not_the_dead_workers_pid) and that a rerun
+# tops up the budget (test_resume_refuses_another_config_and_tops_up_the_budget)
 @pytest.mark.slow
 def test_resume_after_sigkill_loses_and_repeats_no_completed_trial(tmp_path):
     cfg_path = tmp_path / "tiny.toml"
