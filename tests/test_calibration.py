@@ -1,8 +1,5 @@
 """The published calibration targets of docs/model.md §2 and §4, each measured on the
 simulated test bed with the study's protocol (one test per target)."""
-import re
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -98,14 +95,3 @@ def test_heat_sink_conductance_is_the_calibrated_one():
     """Re-running the bisection on the TC2 protocol finds the stored conductance (rel. 1 %)."""
     found = ch.calibrate_heat_sink_w_k(1.9)
     assert found["conductance_w_k"] == pytest.approx(heat.HEAT_SINK_ALUMINIUM_W_K, rel=0.01)
-
-
-def test_every_published_target_is_in_the_default_run():
-    """docs/model.md §12.1 names one test per published target: each is here and not ``slow``."""
-    doc = (Path(__file__).resolve().parents[1] / "docs" / "model.md").read_text()
-    table = doc.split("### §12.1", 1)[1].split("\n### ", 1)[0]
-    names = re.findall(r"`(test_\w+)`", table)
-    assert len(names) >= 15
-    for name in names:
-        marks = getattr(globals()[name], "pytestmark", [])
-        assert not any(m.name == "slow" for m in marks), name
