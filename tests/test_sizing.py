@@ -1,9 +1,10 @@
 """Bundle sizing (docs/model.md §11.3) and the `sma-finger size` output."""
 import json
+import math
 
 import pytest
 
-from sma_mujoco.finger import kinematics, sizing
+from sma_mujoco.finger import sizing
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +79,10 @@ def test_study_design_reported_beside_the_rule(result):
 
 def test_kinematics_block(result):
     kin = result["kinematics"]
-    assert kin["deg_per_full_stroke"]["mcp"] == pytest.approx(kinematics.deg_per_stroke(3.6))
+    # 3.6 % of the 66 mm bundle at the 2.3 mm pulley (Table 7-2: 59°), times each joint's gear
+    stroke_deg = math.degrees(0.036 * 0.066 / 0.0023)
+    assert kin["deg_per_full_stroke"] == pytest.approx({"mcp": stroke_deg, "pip": 1.6 * stroke_deg,
+                                                        "dip": 1.3 * stroke_deg})
     assert kin["underactuation_deg"]["dip_from_pip_90"] == pytest.approx(8.97, abs=0.01)
     # MuJoCo's geometry (guides on the axes) induces nothing
     assert set(kin["underactuation_mujoco_deg"]) == set(kin["underactuation_deg"])
