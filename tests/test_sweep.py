@@ -1,7 +1,6 @@
 """Design sweeps (sma_mujoco.studies.sweep): config validation, stable case ids, per-case
 errors, resuming an interrupted sweep, on-demand bundle identification, the CLI."""
 import csv
-import inspect
 import json
 import tomllib
 import warnings
@@ -11,7 +10,7 @@ import pytest
 
 from sma_mujoco import cli
 from sma_mujoco.control import artifacts
-from sma_mujoco.studies import rollout, sweep
+from sma_mujoco.studies import sweep
 
 SHORT = """
 [sweep]
@@ -209,8 +208,6 @@ def test_a_disturbance_sets_ambient_and_air_speed_of_every_bundle():
         sweep.Disturbance(air_speed_m_s=-1.0)
 
 
-@pytest.mark.skipif("disturbance" not in inspect.signature(rollout.run_episode).parameters,
-                    reason="rollout.run_episode has no disturbance hook yet")
 def test_a_warm_ambient_heats_the_wires(tmp_path):
     text = SHORT.split("[[variant]]")[0].replace('["apid", "ip"]', '["ip"]') + \
         "[[variant]]\nname = 'still'\n[[variant]]\nname = 'hot'\ndisturbance = { ambient_c = 40.0 }\n"
