@@ -147,7 +147,7 @@ def test_the_library_writer_may_still_write_a_shipped_artifact(tmp_path, monkeyp
 # ----------------------------------------------------------------------------- what is shipped
 @pytest.mark.slow
 def test_identify_never_writes_into_the_package(scratch, capsys):
-    from sma_mujoco.control.cli import default_artifact_path
+    from sma_mujoco.cli.identify import default_artifact_path
     from sma_mujoco.wire.materials import FLEXINOL_150UM
 
     package = _package_hash()
