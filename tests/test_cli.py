@@ -40,7 +40,7 @@ def test_every_command_has_a_description_a_handler_and_help(capsys):
 
 @pytest.mark.slow
 def test_characterize_json_keys(tmp_path):
-    """The full characterisation writes the issue's JSON keys (values are floats)."""
+    """The full characterisation writes the contract JSON keys (values are floats)."""
     path = tmp_path / "c.json"
     rc = subprocess.run([sys.executable, "-m", "sma_mujoco.cli", "characterize", "--json", str(path)],
                         capture_output=True, text=True, timeout=900)
@@ -66,3 +66,8 @@ def test_characterize_json_keys(tmp_path):
     assert hot["300um"]["over_safe"] and hot["300um"]["max_c"] > hot["300um"]["safe_c"]
     assert not hot["150um"]["over_safe"]
     assert "warning: 300um wires reached" in rc.stderr
+
+
+def test_warnings_are_one_line_each_on_the_command_line():
+    line = cli._warning_line(UserWarning("a\nlong   text"), UserWarning, "x.py", 3)
+    assert line == "warning: UserWarning: a long text\n"
