@@ -1,4 +1,5 @@
-"""Tip-force benchmark (docs/model.md §11.4): JSON structure on one posture, and the rig's physics."""
+"""Tip-force benchmark (docs/model.md §11.4): JSON structure on one posture, the rig's physics, and
+the rigs run at once on the batch engine."""
 import json
 import math
 import warnings
@@ -9,7 +10,10 @@ import pytest
 
 from sma_mujoco import finger
 from sma_mujoco.bundle.readout import BundleReadout, CurrentLimitWarning, set_currents
-from sma_mujoco.studies import tipforce
+from sma_mujoco.finger import trajectories
+from sma_mujoco.finger.constants import PHALANGES
+from sma_mujoco.sim.batch import layout_key
+from sma_mujoco.studies import tipforce, tipforce_rig
 
 POSTURE = "tip_palmar"
 DEFAULT = finger.FingerParams()
@@ -57,12 +61,12 @@ def test_energy_efficient_design_power_near_half_watt_per_wire(one_posture):
 
 def test_force_comes_from_the_contact():
     """The reported force is the load cell's touch sensor = the contact solver's normal force."""
-    rig = tipforce.build_rig(DEFAULT, POSTURE, "distal")
-    m = tipforce.measure(DEFAULT, POSTURE, "distal", max_heat_s=3.0)
+    rig = tipforce_rig.build_rig(DEFAULT, POSTURE, "distal")
+    m = tipforce_rig.measure(DEFAULT, POSTURE, "distal", max_heat_s=3.0)
     data = mujoco.MjData(rig.model)
     readout = BundleReadout(rig.model)
     data.qpos[:3] = rig.q_posture_rad
-    mujoco.mj_step(rig.model, data, nstep=int(tipforce.SETTLE_S / rig.model.opt.timestep))
+    mujoco.mj_step(rig.model, data, nstep=int(tipforce_rig.SETTLE_S / rig.model.opt.timestep))
     set_currents(readout, data, [0.0, 0.0, readout.i_max[2]])
     mujoco.mj_step(rig.model, data, nstep=int(3.0 / rig.model.opt.timestep))
     normal = 0.0
@@ -81,14 +85,14 @@ def test_force_comes_from_the_contact():
 
 
 def test_force_grows_with_wire_count():
-    forces = [tipforce.measure(finger.FingerParams(wires={"mcp": 15, "pip": 18, "dip": n}), POSTURE, "distal",
+    forces = [tipforce_rig.measure(finger.FingerParams(wires={"mcp": 15, "pip": 18, "dip": n}), POSTURE, "distal",
                                max_heat_s=8.0).force_n for n in (10, 25, 45)]
     assert forces[0] > 0.5
     assert forces[0] < forces[1] < forces[2]
 
 
 def test_force_is_zero_without_current():
-    m = tipforce.measure(DEFAULT, POSTURE, "distal", current_a=0.0, max_heat_s=6.0)
+    m = tipforce_rig.measure(DEFAULT, POSTURE, "distal", current_a=0.0, max_heat_s=6.0)
     assert m.force_n == pytest.approx(0.0, abs=1e-3)
     assert m.power_w == 0.0 and m.wire_temp_c == pytest.approx(21.0, abs=0.01)
     assert math.isnan(m.time_to_90pct_s) and m.row()["time_to_90pct_s"] is None
@@ -97,10 +101,10 @@ def test_force_is_zero_without_current():
 def test_over_limit_current_is_clamped():
     """0.5 A on a 150 µm bundle is clamped to I_max = 0.4 A: warned, counted, same force."""
     with pytest.warns(CurrentLimitWarning):
-        over = tipforce.measure(DEFAULT, POSTURE, "intermediate", current_a=0.5, max_heat_s=8.0)
+        over = tipforce_rig.measure(DEFAULT, POSTURE, "intermediate", current_a=0.5, max_heat_s=8.0)
     with warnings.catch_warnings():
         warnings.simplefilter("error", CurrentLimitWarning)
-        at_max = tipforce.measure(DEFAULT, POSTURE, "intermediate", max_heat_s=8.0)
+        at_max = tipforce_rig.measure(DEFAULT, POSTURE, "intermediate", max_heat_s=8.0)
     assert over.clamp_steps > 0 and at_max.clamp_steps == 0
     assert at_max.current_a == pytest.approx(0.4)
     assert over.force_n == pytest.approx(at_max.force_n, rel=1e-9)
@@ -109,9 +113,9 @@ def test_over_limit_current_is_clamped():
 
 def test_rig_holds_the_posture():
     """Clamped joints within 0.5° of the posture; the tested joint stops on the load cell."""
-    m = tipforce.measure(DEFAULT, POSTURE, "distal", max_heat_s=8.0)
+    m = tipforce_rig.measure(DEFAULT, POSTURE, "distal", max_heat_s=8.0)
     assert m.fixture_deflection_deg < 0.5
-    target = tipforce.trajectories.posture(POSTURE).angles_deg[2]
+    target = trajectories.posture(POSTURE).angles_deg[2]
     assert abs(m.joint_angle_deg - target) < 1.0
 
 
@@ -143,7 +147,7 @@ def test_cli_writes_json(tmp_path, capsys):
 @pytest.fixture(scope="module")
 def cylindrical():
     """The study's 15/18/45 at the cylindrical grip, every phalanx."""
-    return {m.phalanx: m for m in (tipforce.measure(DEFAULT, "cylindrical", ph) for ph in tipforce.PHALANGES)}
+    return {m.phalanx: m for m in tipforce_rig.measure_many([(DEFAULT, "cylindrical", ph) for ph in PHALANGES])}
 
 
 def test_fatigue_safe_force_is_below_the_blocked_maximum(cylindrical):
@@ -156,7 +160,7 @@ def test_fatigue_safe_force_is_below_the_blocked_maximum(cylindrical):
         assert 0 < m.force_safe_n <= m.force_n
         assert m.wire_stress_pa > materials.FATIGUE_SAFE_STRESS_PA
         # the reading is the contact force where the trace crosses that stress
-        assert m.force_safe_n == tipforce.force_at_stress(m.t_s, m.force_trace_n, m.stress_trace_pa, 172e6)
+        assert m.force_safe_n == tipforce_rig.force_at_stress(m.t_s, m.force_trace_n, m.stress_trace_pa, 172e6)
         k = np.nonzero(m.stress_trace_pa >= 172e6)[0][0]
         assert m.force_trace_n[k - 1] <= m.force_safe_n <= m.force_trace_n[k]
 
@@ -165,9 +169,9 @@ def test_safe_force_is_the_steady_force_at_that_stress(cylindrical):
     """Quasi-static: the force read on the heating transient at a stress equals the steady
     force of a lower current that holds the wire at that stress (rel. 2 %)."""
     m = cylindrical["distal"]
-    lower = tipforce.measure(DEFAULT, "cylindrical", "distal", current_a=0.30)
+    lower = tipforce_rig.measure(DEFAULT, "cylindrical", "distal", current_a=0.30)
     assert lower.steady and 100e6 < lower.wire_stress_pa < 220e6
-    transient = tipforce.force_at_stress(m.t_s, m.force_trace_n, m.stress_trace_pa, lower.wire_stress_pa)
+    transient = tipforce_rig.force_at_stress(m.t_s, m.force_trace_n, m.stress_trace_pa, lower.wire_stress_pa)
     assert transient == pytest.approx(lower.force_n, rel=0.02)
 
 
@@ -175,8 +179,8 @@ def test_force_below_the_stress_limit_is_already_safe():
     t = np.arange(5.0)
     stress = np.array([70e6, 100e6, 150e6, 160e6, 165e6])
     force = np.array([0.0, 1.0, 4.0, 5.0, 5.5])
-    assert tipforce.force_at_stress(t, force, stress, 172e6) == 5.5
-    assert tipforce.force_at_stress(t, force, stress, 125e6) == pytest.approx(2.5)
+    assert tipforce_rig.force_at_stress(t, force, stress, 172e6) == 5.5
+    assert tipforce_rig.force_at_stress(t, force, stress, 125e6) == pytest.approx(2.5)
 
 
 def test_fan_power_counts_in_the_design_budget():
@@ -186,3 +190,37 @@ def test_fan_power_counts_in_the_design_budget():
     cfg = result["configs"][0]
     assert fan.cooling_power_w() > 0.5
     assert cfg["total_power_w"] == pytest.approx(cfg["results"][0]["power_w"] + fan.cooling_power_w())
+
+
+# ----------------------------------------------------------------------------- many rigs at once
+def test_every_rig_has_one_layout_so_the_benchmark_is_one_batch():
+    """Postures, phalanges and wire counts change the rig's parameters, not its MjData layout."""
+    keys = {layout_key(tipforce_rig.build_rig(finger.FingerParams(wires=w), posture, ph).model)
+            for w in ({"mcp": 15, "pip": 18, "dip": 45}, {"mcp": 40, "pip": 52, "dip": 52})
+            for posture in ("tip_palmar", "fully_closed") for ph in PHALANGES}
+    assert len(keys) == 1
+
+
+def test_rigs_at_once_are_bit_identical_to_one_at_a_time():
+    """measure_many on the batch engine (2 threads): every trace and figure of measure, with
+    rigs of two wire counts, two postures and every phalanx, and runs of different lengths."""
+    rigs = [(DEFAULT, POSTURE, ph) for ph in PHALANGES] + [(finger.FingerParams(wires={"mcp": 20, "pip": 24, "dip": 30}),
+                                                           "cylindrical", "distal")]
+    single = [tipforce_rig.measure(*r, max_heat_s=6.0) for r in rigs]
+    seen = []
+    batched = tipforce_rig.measure_many(rigs, max_heat_s=6.0, threads=2, on_done=lambda i, m: seen.append(i))
+    assert sorted(seen) == list(range(len(rigs)))
+    for a, b in zip(single, batched):
+        assert np.array_equal(a.trace.buffer, b.trace.buffer, equal_nan=True), (a.posture, a.phalanx)
+        assert a.row() == b.row() and a.clamp_steps == b.clamp_steps and a.steady == b.steady
+
+
+def test_rigs_at_once_warn_and_count_an_over_limit_current_as_one_at_a_time():
+    rigs = [(DEFAULT, POSTURE, "intermediate"), (DEFAULT, POSTURE, "distal")]
+    with pytest.warns(CurrentLimitWarning) as caught:
+        batched = tipforce_rig.measure_many(rigs, current_a=0.5, max_heat_s=1.0, threads=1)
+    assert len([w for w in caught if w.category is CurrentLimitWarning]) == 2  # one per rig, as measure warns
+    with pytest.warns(CurrentLimitWarning):
+        single = tipforce_rig.measure(*rigs[1], current_a=0.5, max_heat_s=1.0)
+    assert batched[1].clamp_steps == single.clamp_steps > 0
+    assert batched[1].force_n == single.force_n

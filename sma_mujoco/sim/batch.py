@@ -67,6 +67,14 @@ def check_threads(threads: int | None) -> int:
     return int(threads)
 
 
+def layout_key(model: mujoco.MjModel) -> tuple:
+    """Models of equal key can share one batch: the same integration state and the sizes the
+    loop reads (actuators, geoms, bodies, sensors), and the same timestep (one ``substeps``
+    for all).  ``set_models`` checks the rest of the MjData layout."""
+    return (mujoco.mj_stateSize(model, _STATE), model.nu, model.ngeom, model.nbody, model.nsensordata,
+            model.opt.timestep)
+
+
 @njit(cache=True)
 def _sample_batch(rows, running, time_s, buf, idx, prm, nb, nj, nc, ctrl, act, actuator_length, actuator_force,
                   qpos, sensordata, strain_now):

@@ -203,15 +203,16 @@ def evaluate(design: Design, evaluation: Evaluation, constraints: Constraints, m
     """Objectives, constraints and the measured figures behind them (module docstring)."""
     from sma_mujoco.control.controller import ControllerOptions
     from sma_mujoco.finger import trajectories
-    from sma_mujoco.studies import rollout, tipforce
+    from sma_mujoco.studies import rollout, tipforce, tipforce_rig
 
     t0 = time.perf_counter()
     params = design.finger_params()
     identifications = design_models(design, models_dir, evaluation.identify_levels, progress)
     t_models = time.perf_counter()
 
+    # one thread: the explorer's parallelism is its workers
     tips = tipforce.run_benchmark([tipforce.Config("design", params.wires)], postures=evaluation.tipforce_postures,
-                                  base=params)["configs"][0]
+                                  base=params, threads=1)["configs"][0]
     rows = tips["results"]
     distal = {r["posture"]: r for r in rows if r["phalanx"] == "distal"}
     verdict = distal[VERDICT_POSTURE]
@@ -247,7 +248,7 @@ def evaluate(design: Design, evaluation: Evaluation, constraints: Constraints, m
                                     design.bundle_length_mm - PALM_MAX_BUNDLE_LENGTH_MM)),
             "never_formed": float(len(never_formed)),
             "never_released": float(len(never_released))}
-    bundle_power = {j: max(r["power_w"] for r in rows if tipforce.PHALANX_JOINT[r["phalanx"]] == j) for j in JOINTS}
+    bundle_power = {j: max(r["power_w"] for r in rows if tipforce_rig.PHALANX_JOINT[r["phalanx"]] == j) for j in JOINTS}
     measured = {
         "distal_force_n": {p: r["force_n"] for p, r in distal.items()},
         "distal_force_safe_n": {p: r["force_safe_n"] for p, r in distal.items()},
