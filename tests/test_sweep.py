@@ -3,6 +3,7 @@ errors, resuming an interrupted sweep, on-demand bundle identification, the CLI.
 import csv
 import inspect
 import json
+import os
 import tomllib
 from pathlib import Path
 
@@ -230,3 +231,85 @@ def test_cli_sweep_writes_the_table_and_resumes(tmp_path, capsys):
     bad.write_text("[sweep]\npostures = 'all'\npaces = 'all'\n[base]\ndesign = { wire = 20 }\n")
     assert cli.main(["sweep", str(bad)]) == 2
     assert "unknown design key 'wire'" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- the batch engine
+MIXED = """
+[sweep]
+postures = ["tip_palmar", "fully_closed"]
+paces = ["fast"]
+seeds = [0]
+[base]
+task = { settle_s = 0.2, hold_s = 0.2 }
+[[variant]]
+name = "study"
+[[variant]]
+name = "geared, noisy, warm, open loop"
+design = { gear = { pip = 1.3 } }
+controller = { kind = "ip", options = { noise_std = 1e-4 } }
+disturbance = { ambient_c = 30.0 }
+[[variant]]
+name = "above the identified current"
+controller = { options = { i_max_a = 5.0 } }
+"""
+
+
+def _without_clock(rows_: list[dict]) -> dict:
+    return {r["case_id"]: {k: v for k, v in r.items() if k not in ("wall_s", "worker", "finished_at")} for r in rows_}
+
+
+@pytest.fixture(scope="module")
+def one_at_a_time(tmp_path_factory):
+    """MIXED with each case alone on the one-finger loop (the reference): 4 ok rows, 2 error rows."""
+    out = tmp_path_factory.mktemp("one_at_a_time")
+    summary = sweep.run_sweep(config(MIXED), out, workers=1, cases_per_batch=1)
+    assert (summary.ok, summary.error) == (4, 2)
+    return rows(out)
+
+
+def test_a_sweep_on_the_batch_engine_equals_one_case_at_a_time_row_for_row(one_at_a_time, tmp_path):
+    """Two layouts (the fist has no grip object), two controllers in a batch (a-PID; open loop with
+    sensor noise), another gear and a warm ambient, and cases whose controller the models refuse
+    (their error rows, as one at a time): every row the same, bit for bit."""
+    summary = sweep.run_sweep(config(MIXED), tmp_path, threads=2)
+    assert (summary.ok, summary.error) == (4, 2)
+    batched = rows(tmp_path)
+    assert _without_clock(batched) == _without_clock(one_at_a_time)
+    errors = [r for r in batched if r["status"] == "error"]
+    assert all("identified range" in r["error"] and r["traceback"] for r in errors)
+    assert {r["worker"] for r in batched} == {os.getpid()}  # in this process
+
+
+def test_an_interrupted_batch_keeps_its_finished_cases_and_the_resume_is_exact(one_at_a_time, tmp_path):
+    from sma_mujoco import interrupts
+
+    def stop_after_the_first(line: str) -> None:
+        if line.startswith("[1/"):
+            raise interrupts.Interrupted()
+
+    text = MIXED.split("[[variant]]\nname = \"above")[0]
+    with pytest.raises(interrupts.Interrupted):
+        sweep.run_sweep(config(text), tmp_path, threads=1, progress=stop_after_the_first)
+    kept = rows(tmp_path)
+    assert len(kept) == 1 and kept[0]["status"] == "ok"
+    resumed = sweep.run_sweep(config(text), tmp_path, threads=1)
+    assert (resumed.skipped, resumed.ok, resumed.error) == (1, 3, 0)
+    reference = {k: v for k, v in _without_clock(one_at_a_time).items() if v["status"] == "ok"}
+    assert _without_clock(rows(tmp_path)) == reference
+
+
+@pytest.mark.slow
+def test_worker_processes_each_run_a_batch_of_their_share(one_at_a_time, tmp_path):
+    summary = sweep.run_sweep(config(MIXED), tmp_path, workers=2, threads=1)
+    assert (summary.ok, summary.error) == (4, 2)
+    batched = rows(tmp_path)
+    assert _without_clock(batched) == _without_clock(one_at_a_time)
+    assert os.getpid() not in {r["worker"] for r in batched}
+
+
+def test_threads_and_batch_size_are_checked_before_anything_is_written(tmp_path):
+    with pytest.raises(ValueError, match="threads"):
+        sweep.run_sweep(config(), tmp_path / "a", threads=0)
+    with pytest.raises(ValueError, match="cases_per_batch"):
+        sweep.run_sweep(config(), tmp_path / "b", cases_per_batch=0)
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

@@ -175,7 +175,7 @@ def _init_local_worker(parent_pid: int | None = None) -> None:
     prepare_worker()
 
 
-def _run_one(fn: Callable, index: int, case: Any) -> CaseResult:
+def run_one(fn: Callable, index: int, case: Any) -> CaseResult:
     """``fn(case)`` with its exception captured (the same code on every backend)."""
     t0 = time.perf_counter()
     try:
@@ -258,7 +258,7 @@ class Pool:
                                          f"{' '.join(str(exc).split())[:200]}") from None
                 else:
                     self._ray.init(num_cpus=self.workers, include_dashboard=False, log_to_driver=False)
-            self._remote = self._ray.remote(num_cpus=1)(_run_one)
+            self._remote = self._ray.remote(num_cpus=1)(run_one)
 
     @property
     def sequential(self) -> bool:
@@ -339,7 +339,7 @@ class Pool:
             return
         if self.sequential:
             for k, case in enumerate(cases):
-                yield _run_one(fn, k, case)
+                yield run_one(fn, k, case)
         elif self.backend == "local":
             yield from self._imap_local(fn, cases)
         else:
@@ -349,7 +349,7 @@ class Pool:
         from sma_mujoco import interrupts
 
         ex = self._local_executor()
-        futures = {ex.submit(_run_one, fn, k, case): k for k, case in enumerate(cases)}
+        futures = {ex.submit(run_one, fn, k, case): k for k, case in enumerate(cases)}
         pending = set(futures)
         try:
             while pending:

@@ -1,8 +1,10 @@
 """Design sweeps: many grip cycles over design × controller × disturbance variants, resumable.
 
 ``sma-finger sweep CONFIG.toml [--workers W] [--out DIR] [--backend local|ray] [--address ADDR]``
-expands a TOML config into cases, runs them in parallel (:mod:`sma_mujoco.studies.parallel`)
-and appends each result, as it finishes, to ``OUT/results.jsonl`` (the full row,
+expands a TOML config into cases, runs their grip cycles in batches on the batch engine
+(:mod:`.cycles`, ``docs/model.md`` §10.8: in this process by default; with ``--workers W``
+or on Ray, W processes of :mod:`sma_mujoco.studies.parallel`, each stepping batches of its
+share) and appends each result, as it finishes, to ``OUT/results.jsonl`` (the full row,
 flushed and fsynced line by line) and ``OUT/results.csv`` (flat columns).  Run
 it again on the same ``OUT`` and it resumes: finished cases (ok or error) are
 read back and skipped, a half-written last line is dropped and its case rerun.
@@ -69,7 +71,8 @@ Output rows: ``case_id``, ``status`` (``ok`` | ``error``), ``variant``,
 ``posture``, ``pace``, ``seed``, the case's tables as written (CSV columns
 ``design.wires.dip`` …), the metrics of :func:`sma_mujoco.studies.rollout.summarize`
 (``rmse_deg.mcp`` …; NaN is empty/``null``) with ``safe_wire_temp_c`` and
-``over_safe_temp``, ``wall_s``, ``warnings`` (each distinct warning of the case
+``over_safe_temp``, ``wall_s`` (a batched case: its batch's wall time per finished case
+when it finished), ``warnings`` (each distinct warning of the case
 once, with its count), ``error``; the JSONL row
 also has ``resolved`` (every setting the model ran with, defaults included),
 ``traceback``, ``worker`` and ``finished_at``.
@@ -77,9 +80,10 @@ also has ``resolved`` (every setting the model ran with, defaults included),
 On the command line, the arguments and the output directory are checked before
 any file is made; more than :data:`.cli.CONFIRM_ABOVE_CASES` cases to run need
 ``--yes`` (the refusal prints the count and an estimate of the time, from the
-finished rows or from one calibration case).  Ctrl-C (or SIGTERM) lets the
-running cases finish, keeps every finished row and prints how to resume; a
-second Ctrl-C terminates the workers at once.
+finished rows or from one calibration case).  Ctrl-C (or SIGTERM) stops the
+batch in this process at once (or lets the workers' running batches finish), keeps
+every finished row and prints how to resume; a second Ctrl-C terminates the workers
+at once.
 
 The case id is the first 16 hex digits of the SHA-256 of the case's canonical
 JSON (the four tables as written, after merging, plus posture, pace and seed, and
@@ -94,8 +98,10 @@ One module per job:
 * :mod:`.cases`  — :func:`expand`, the stable :func:`case_id`, :func:`resolve` (a
   case → the model's objects, its :class:`Disturbance`);
 * :mod:`.store`  — :class:`ResultStore` (``results.jsonl`` / ``results.csv``, resume);
-* :mod:`.run`    — :func:`run_case`, :func:`run_sweep` (the identifications and the
-  scheduler), :func:`estimate_s`;
+* :mod:`.cycles` — a case's grip cycle: :func:`run_case` (one, on the one-finger loop),
+  :func:`run_cases` (many at once on the batch engine, the same rows);
+* :mod:`.run`    — :func:`run_sweep` (the identifications and the scheduler),
+  :func:`estimate_s`;
 * :mod:`.cli`    — ``sma-finger sweep``.
 """
 from sma_mujoco.studies.sweep.cases import (
@@ -114,12 +120,16 @@ from sma_mujoco.studies.sweep.config import (
            load_config,
            parse_config,
 )
+from sma_mujoco.studies.sweep.cycles import (
+           BATCH_CASES,
+           run_case,
+           run_cases,
+           summarize_warnings,
+)
 from sma_mujoco.studies.sweep.run import (
            SweepSummary,
            estimate_s,
-           run_case,
            run_sweep,
-           summarize_warnings,
            sweep_job,
 )
 from sma_mujoco.studies.sweep.store import (
@@ -130,7 +140,7 @@ from sma_mujoco.studies.sweep.store import (
            make_row,
 )
 
-__all__ = ["CASE_TABLES", "ID_DIGITS", "ConfigError", "Disturbance", "ResolvedCase", "ResultStore", "SweepConfig",
+__all__ = ["BATCH_CASES", "CASE_TABLES", "ID_DIGITS", "ConfigError", "Disturbance", "ResolvedCase", "ResultStore", "SweepConfig",
            "SweepStateError", "SweepSummary", "case_id", "case_label", "estimate_s", "expand", "finished_rows",
-           "flatten", "load_config", "make_row", "parse_config", "resolve", "run_case", "run_sweep",
+           "flatten", "load_config", "make_row", "parse_config", "resolve", "run_case", "run_cases", "run_sweep",
            "summarize_warnings", "sweep_job"]

@@ -1,14 +1,18 @@
-"""Running a sweep: one case, the identifications it needs, the scheduler.
+"""Running a sweep: the identifications it needs, the scheduler.
 
 :func:`check_cases` is what the command runs first: every case resolved and
 checked, the sweep refused before a file is made if one cannot run.
 :func:`run_sweep` expands a config, skips the cases the store has finished
 (:mod:`sma_mujoco.studies.sweep.store`), turns the cases whose values the model
-rejects into error rows at once (a library caller's sweep) and fans the others out over a
-:class:`sma_mujoco.studies.parallel.Pool`.  A bundle with neither a shipped nor a
-cached controller model is identified once, first in the queue, into
-``OUT/identifications/`` (:mod:`sma_mujoco.control.artifacts`); the cases that do not need
-it run beside it, those that do follow it.
+rejects into error rows at once (a library caller's sweep) and runs the others in
+batches of at most ``cases_per_batch`` grip cycles on the batch engine
+(:func:`sma_mujoco.studies.sweep.cycles.run_cases`, ``threads`` threads): in this
+process, or — with more than one worker or on Ray (more than one machine) — each
+batch a task of a :class:`sma_mujoco.studies.parallel.Pool`, so that every worker
+process steps a batch of its share.  A bundle with neither a shipped nor a cached
+controller model is identified once, first in the queue, into ``OUT/identifications/``
+(:mod:`sma_mujoco.control.artifacts`); the cases that do not need it run beside it
+(after it, in this process), those that do follow it.
 """
 from __future__ import annotations
 
@@ -22,44 +26,15 @@ from pathlib import Path
 from typing import Callable
 
 from sma_mujoco.control import artifacts
-from sma_mujoco.io import jsonable
+from sma_mujoco.sim.batch import check_threads, default_threads
 from sma_mujoco.studies import parallel
 from sma_mujoco.studies.sweep.cases import case_label, expand, resolve
+from sma_mujoco.studies.sweep.cycles import BATCH_CASES, run_case, run_cases
 from sma_mujoco.studies.sweep.config import CASE_TABLES, ConfigError, SweepConfig
 from sma_mujoco.studies.sweep.store import ResultStore, finished_rows, make_row
 
 
-# ----------------------------------------------------------------------------- one case
-def run_case(case: dict, models_dir: "str | None" = None) -> dict:
-    """One grip cycle of a sweep case → ``{"metrics": summary row, "resolved": the model's settings}``."""
-    from sma_mujoco.studies import rollout
-
-    r = resolve(case)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        trace, cycle = rollout.run_episode(case["posture"], case["pace"], r.kind, seed=case["seed"],
-                                           params=r.params, options=r.options,
-                                           identifications=artifacts.load_bundle_identifications(r.params, models_dir),
-                                           disturbance=r.disturbance if r.disturbance.active else None, **r.task)
-    metrics = rollout.summarize(trace, cycle, case["posture"], case["pace"], r.kind)
-    for k in ("posture", "pace", "controller"):
-        metrics.pop(k, None)
-    metrics.update(rollout.wire_temperature_check(metrics["max_wire_temp_c"], r.params.material))
-    out = {"metrics": metrics, "resolved": r.to_dict()}
-    if caught:
-        out["warnings"] = summarize_warnings(caught)
-    return jsonable(out)
-
-
-def summarize_warnings(caught) -> str:
-    """The warnings of one case, each distinct one once with its count: ``"Kind: text (x3); ..."``."""
-    counts: dict[str, int] = {}
-    for w in caught:
-        text = f"{w.category.__name__}: {' '.join(str(w.message).split())}"
-        counts[text] = counts.get(text, 0) + 1
-    return "; ".join(t + (f" (x{n})" if n > 1 else "") for t, n in counts.items())
-
-
+# ----------------------------------------------------------------------------- identifications, checks
 def identify_job(job: dict) -> str:
     """Identify one finger bundle into the sweep's model cache (atomic write)."""
     artifacts.identify_bundle(job["joint"], job["wires"], material=job["material"], out=Path(job["out"]))
@@ -140,12 +115,22 @@ def _progress_line(n: int, total: int, row: dict, t0: float, case: dict) -> str:
 def run_sweep(config: SweepConfig, out: "str | Path", workers: int | None = None, backend: str = "local",
               address: str | None = None, progress: Callable[[str], None] | None = None,
               retry_errors: bool = False, only: Callable[[dict], bool] | None = None,
-              bar=None) -> SweepSummary:
+              bar=None, threads: int | None = None, cases_per_batch: int = BATCH_CASES) -> SweepSummary:
     """Run the config's unfinished cases into ``out``; see the module docstring.
 
-    ``only``: run just the cases it accepts (the others stay unfinished).  ``bar``: a
-    :class:`sma_mujoco.progress.Progress` advanced by one per finished case.
+    ``workers``: ``None`` or 1 (and the local backend): in this process; more, or the Ray
+    backend: a :class:`~sma_mujoco.studies.parallel.Pool` of that many workers, each running
+    batches of its share.  ``threads``: the threads of a batch (default: every CPU here, in
+    this process; the CPUs over the workers in a local pool; 1 per Ray task).
+    ``cases_per_batch``: the grip cycles stepped at once at most (1: each case alone on the
+    one-finger loop, the reference).  ``only``: run just the cases it accepts (the others
+    stay unfinished).  ``bar``: a :class:`sma_mujoco.progress.Progress` advanced by one per
+    finished case.
     """
+    if threads is not None:
+        check_threads(threads)
+    if isinstance(cases_per_batch, bool) or not isinstance(cases_per_batch, int) or cases_per_batch < 1:
+        raise ValueError(f"cases_per_batch must be an integer ≥ 1, got {cases_per_batch!r}")
     say = progress or (lambda _msg: None)
     t0 = time.perf_counter()
     cases = expand(config)
@@ -174,7 +159,7 @@ def run_sweep(config: SweepConfig, out: "str | Path", workers: int | None = None
                 bar.advance(1)
             say(_progress_line(n, len(todo), row, t0, case))
 
-        # values the model rejects: error rows now, nothing to fan out
+        # values the model rejects: error rows now, nothing to run
         runnable = []
         for case in todo:
             try:
@@ -182,37 +167,56 @@ def run_sweep(config: SweepConfig, out: "str | Path", workers: int | None = None
             except (ValueError, TypeError) as exc:
                 record(case, make_row(case, "error", error=f"{type(exc).__name__}: {exc}"))
         if runnable:
-            _fan_out(runnable, out / "identifications", workers, backend, address, record, say, summary)
+            _fan_out(runnable, out / "identifications", workers, backend, address, threads, cases_per_batch,
+                     record, say, summary)
     summary.wall_s = time.perf_counter() - t0
     return summary
 
 
-def sweep_job(job: dict, models_dir: str) -> dict | str:
-    """A worker's unit of a sweep: a case, or ``{"identify": ...}`` (one bundle model)."""
+def sweep_job(job: dict, models_dir: str):
+    """A worker's unit of a sweep: ``{"cases": [...], "threads": T}`` (a batch: one
+    :class:`~sma_mujoco.studies.parallel.CaseResult` per case), ``{"identify": ...}`` (one
+    bundle model) or a case (its value, on the one-finger loop)."""
     if "identify" in job:
         return identify_job(job["identify"])
+    if "cases" in job:
+        return run_cases(job["cases"], models_dir, job["threads"])
     return run_case(job, models_dir)
 
 
-def _fan_out(runnable, models_dir: Path, workers, backend, address, record, say, summary) -> None:
+def _chunks(items: list, size: int) -> list[list]:
+    return [items[k:k + size] for k in range(0, len(items), size)]
+
+
+def _fan_out(runnable, models_dir: Path, workers, backend, address, threads, per_batch, record, say,
+             summary) -> None:
     """Run the cases; each bundle with neither a shipped nor a cached controller model is
-    identified once, first in the queue, while the cases that do not need it already run.
-    The cases that need it follow; if its identification failed, they are error rows."""
+    identified once, first in the queue, while (in a pool) the cases that do not need it
+    already run.  The cases that need it follow; if its identification failed, they are
+    error rows."""
     missing = sorted({k for _, r in runnable for k in r.bundles if not artifacts.identification_path(*k, models_dir).exists()},
                      key=lambda k: (k[0], k[1], k[2].key))
     needs = [(c, [k for k in r.bundles if k in missing]) for c, r in runnable]
-    first = [{"identify": {"joint": j, "wires": n, "material": m,
-                           "out": str(artifacts.identification_path(j, n, m, models_dir))}} for j, n, m in missing]
-    first += [c for c, ks in needs if not ks]
+    identify = [{"identify": {"joint": j, "wires": n, "material": m,
+                              "out": str(artifacts.identification_path(j, n, m, models_dir))}} for j, n, m in missing]
+    ready = [c for c, ks in needs if not ks]
     if missing:
         models_dir.mkdir(parents=True, exist_ok=True)
         say(f"identifying {len(missing)} bundle model(s) into {models_dir}: "
             + ", ".join(f"{j.upper()} {n} x {m.key}" for j, n, m in missing))
     failed = {}
 
+    def take_case(case: dict, res: parallel.CaseResult) -> None:
+        record(case, make_row(case, res.status, res.value, res.error, res.traceback, res.wall_s, res.worker))
+
     def take(res: parallel.CaseResult, job: dict) -> None:
-        if "identify" not in job:
-            record(job, make_row(job, res.status, res.value, res.error, res.traceback, res.wall_s, res.worker))
+        if "cases" in job:
+            if res.ok:
+                for r in res.value:
+                    take_case(job["cases"][r.index], r)
+            else:  # the batch's task failed outside the cases (its worker died)
+                for case in job["cases"]:
+                    take_case(case, res)
             return
         j, n, m = (job["identify"][k] for k in ("joint", "wires", "material"))
         if res.ok:
@@ -222,10 +226,7 @@ def _fan_out(runnable, models_dir: Path, workers, backend, address, record, say,
             failed[(j, n, m)] = f"identifying the {j.upper()} bundle ({n} x {m.key}) failed: {res.error}"
             say(failed[(j, n, m)])
 
-    fn = functools.partial(sweep_job, models_dir=str(models_dir))
-    with parallel.Pool(workers, backend, address) as pool:
-        for res in pool.imap(fn, first):
-            take(res, first[res.index])
+    def after_identification() -> list[dict]:
         then = []
         for case, ks in needs:
             if not ks:
@@ -235,6 +236,29 @@ def _fan_out(runnable, models_dir: Path, workers, backend, address, record, say,
                 record(case, make_row(case, "error", error=bad[0]))
             else:
                 then.append(case)
+        return then
+
+    fn = functools.partial(sweep_job, models_dir=str(models_dir))
+    if backend == "local" and (workers or 1) == 1:  # this process: identify, then the batches
+        for k, job in enumerate(identify):
+            take(parallel.run_one(fn, k, job), job)
+        for cases in (ready, after_identification()):
+            for chunk in _chunks(cases, per_batch):
+                run_cases(chunk, str(models_dir), threads,
+                          on_result=lambda res, chunk=chunk: take_case(chunk[res.index], res))
+        return
+    with parallel.Pool(workers, backend, address) as pool:
+        if threads is None:  # the pool's workers share this machine's CPUs; a Ray task holds one
+            threads = max(1, default_threads() // pool.workers) if backend == "local" else 1
+
+        def batches(cases: list[dict]) -> list[dict]:
+            share = max(1, min(per_batch, math.ceil(len(cases) / pool.workers)))
+            return [{"cases": chunk, "threads": threads} for chunk in _chunks(cases, share)]
+
+        first = identify + batches(ready)
+        for res in pool.imap(fn, first):
+            take(res, first[res.index])
+        then = batches(after_identification())
         for res in pool.imap(fn, then):
             take(res, then[res.index])
 
