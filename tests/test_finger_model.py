@@ -257,7 +257,7 @@ def test_contacts_take_their_softness_from_one_default_class():
     from sma_mujoco.tasks import finger_grip
 
     from sma_mujoco.finger import trajectories
-    from sma_mujoco.studies import tipforce
+    from sma_mujoco.studies import tipforce_rig
 
     for posture in trajectories.posture_names():
         m = finger_grip.make_physics(posture).model.ptr
@@ -272,8 +272,8 @@ def test_contacts_take_their_softness_from_one_default_class():
             assert m.geom_condim[i] == 3
             assert m.geom_friction[i].tolist() == ([1.0, 0.005, 0.0001] if name in ("floor", "palm")
                                                    else [0.8, 0.005, 0.0001])
-    for phalanx in tipforce.PHALANX_JOINT:
-        rig = tipforce.build_rig(finger.FingerParams(), "cylindrical", phalanx).model
+    for phalanx in tipforce_rig.PHALANX_JOINT:
+        rig = tipforce_rig.build_rig(finger.FingerParams(), "cylindrical", phalanx).model
         assert rig.npair == 1 and rig.neq == 2
         assert rig.pair_solref.tolist() == [STIFF_SOLREF] and rig.pair_solimp.tolist() == [LOAD_CELL_SOLIMP]
         assert rig.eq_solref.tolist() == [STIFF_SOLREF] * 2 and rig.eq_solimp.tolist() == [LOAD_CELL_SOLIMP] * 2

@@ -78,7 +78,7 @@ also has ``resolved`` (every setting the model ran with, defaults included),
 ``traceback``, ``worker`` and ``finished_at``.
 
 On the command line, the arguments and the output directory are checked before
-any file is made; more than :data:`.cli.CONFIRM_ABOVE_CASES` cases to run need
+any file is made; more than :data:`sma_mujoco.cli.sweep.CONFIRM_ABOVE_CASES` cases to run need
 ``--yes`` (the refusal prints the count and an estimate of the time, from the
 finished rows or from one calibration case).  Ctrl-C (or SIGTERM) stops the
 batch in this process at once (or lets the workers' running batches finish), keeps
@@ -102,7 +102,7 @@ One module per job:
   :func:`run_cases` (many at once on the batch engine, the same rows);
 * :mod:`.run`    — :func:`run_sweep` (the identifications and the scheduler),
   :func:`estimate_s`;
-* :mod:`.cli`    — ``sma-finger sweep``.
+* ``sma-finger sweep`` itself is :mod:`sma_mujoco.cli.sweep`.
 """
 from sma_mujoco.studies.sweep.cases import (
            ID_DIGITS,
