@@ -313,3 +313,21 @@ def test_threads_and_batch_size_are_checked_before_anything_is_written(tmp_path)
     with pytest.raises(ValueError, match="cases_per_batch"):
         sweep.run_sweep(config(), tmp_path / "b", cases_per_batch=0)
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_cli_sweep_runs_its_batches_on_the_threads_asked_for(tmp_path, capsys, monkeypatch):
+    from sma_mujoco.studies.sweep import run as sweep_run
+
+    seen = []
+    real = sweep_run.run_cases
+
+    def spy(cases, models_dir=None, threads=None, on_result=None):
+        seen.append((len(cases), threads))
+        return real(cases, models_dir, threads, on_result)
+
+    monkeypatch.setattr(sweep_run, "run_cases", spy)
+    path = tmp_path / "short.toml"
+    path.write_text(SHORT.split("[[variant]]")[0])
+    assert cli.main(["sweep", str(path), "--threads", "1", "--out", str(tmp_path / "out")]) == 0
+    assert "2 ok, 0 error(s)" in capsys.readouterr().out
+    assert seen == [(2, 1)]  # both cases in one batch, in this process, on one thread

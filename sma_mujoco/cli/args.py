@@ -52,10 +52,10 @@ def thread_count(text: str) -> int:
     return value
 
 
-def add_threads_arg(p) -> None:
+def add_threads_arg(p, what: str = "grip cycles", default: str = "every CPU here") -> None:
     """``--threads N``: the batch engine's threads (default: every CPU)."""
     p.add_argument("--threads", type=thread_count, default=None, metavar="N",
-                   help="threads stepping the grip cycles at once (mujoco.batch; default: every CPU here)")
+                   help=f"threads stepping the {what} at once (mujoco.batch; default: {default})")
 
 
 def int_range(lo: int, hi: int):

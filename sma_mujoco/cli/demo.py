@@ -54,7 +54,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     rollout.run_episode("cylindrical", "medium", "apid", params=params, identifications=identifications,
                         rrd_path=rrd)
     say("tip-force benchmark")
-    tips = tipforce.run_benchmark(progress=say, base=params)
+    tips = tipforce.run_benchmark(progress=say, base=params, threads=args.threads)
     write_json_atomic(out / "tipforce.json", tips)
     if args.characterize:
         ns = argparse.Namespace(json=str(out / "characterization.json"), plots=str(out / "plots"))

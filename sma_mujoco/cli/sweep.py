@@ -5,7 +5,7 @@ import dataclasses
 from pathlib import Path
 
 from sma_mujoco import interrupts, progress
-from sma_mujoco.cli.args import add_material_argument, positive_int
+from sma_mujoco.cli.args import add_material_argument, add_threads_arg, positive_int
 from sma_mujoco.io import check_output_dir
 from sma_mujoco.studies import parallel
 from sma_mujoco.studies.parallel import BACKENDS
@@ -16,13 +16,17 @@ CONFIRM_ABOVE_CASES = 1000
 
 def add_cli(sub) -> None:
     p = sub.add_parser("sweep", help="run a design/controller/disturbance sweep of grip cycles (resumable)",
-                       description="Expand a TOML sweep config into grip-cycle cases, run them on every core "
-                                   "(or a Ray cluster) and append each result to OUT/results.csv and "
+                       description="Expand a TOML sweep config into grip-cycle cases, run them in batches on "
+                                   "the batch engine (in this process, or in worker processes or on a Ray "
+                                   "cluster) and append each result to OUT/results.csv and "
                                    "OUT/results.jsonl as it finishes; rerun on the same OUT to resume.  "
                                    "Exit status 1 when any case ended in an error.")
     p.add_argument("config", metavar="CONFIG.toml", help="sweep config (format: pydoc sma_mujoco.studies.sweep)")
     p.add_argument("--workers", type=positive_int, default=None, metavar="W",
-                   help="worker processes (default: every CPU)")
+                   help="worker processes, each stepping batches of its share of the cases (default: none, "
+                        "the batches run in this process on --threads)")
+    add_threads_arg(p, "grip cycles of a batch",
+                    "every CPU here; with --workers, the CPUs over the workers; 1 per Ray task")
     p.add_argument("--out", metavar="DIR", help="output directory (default: runs/sweeps/<config name>)")
     p.add_argument("--backend", choices=BACKENDS, default="local", help="local processes or Ray")
     p.add_argument("--address", metavar="ADDR", help="Ray cluster address (with --backend ray)")
@@ -38,6 +42,8 @@ def cmd_sweep(args) -> int:
     # heavy: pydantic (the config), MuJoCo/numba (the checks), deferred so --help is instant
     from sma_mujoco.studies.sweep.cases import expand
     from sma_mujoco.studies.sweep.config import load_config
+    from sma_mujoco.sim.batch import default_threads
+    from sma_mujoco.studies.sweep.cycles import BATCH_CASES
     from sma_mujoco.studies.sweep.run import check_cases, estimate_s, run_sweep
     from sma_mujoco.studies.sweep.store import finished_rows
 
@@ -55,17 +61,19 @@ def cmd_sweep(args) -> int:
     cases = expand(config)
     done = {r["case_id"] for r in finished_rows(out) if not (args.retry_errors and r.get("status") != "ok")}
     todo = [c for c in cases if c["id"] not in done]
-    workers = args.workers or parallel.default_workers()
-    check_cases(config, todo, min(workers, max(len(todo), 1)))  # values the model rejects, traces too large
+    # values the model rejects, traces too large: every worker holds a batch of its cases at once
+    check_cases(config, todo, max(1, min(len(todo), BATCH_CASES * (args.workers or 1))))
     if len(todo) > CONFIRM_ABOVE_CASES and not args.yes:
-        seconds, how = estimate_s(config, todo, workers, out, say=progress.write)
+        workers = args.workers or 1
+        threads = args.threads or (max(1, default_threads() // workers) if args.backend == "local" else 1)
+        on = f"{workers} worker(s) of {threads} thread(s)" if args.workers else f"{threads} thread(s)"
+        seconds, how = estimate_s(config, todo, workers, out, say=progress.write, threads=threads)
         raise SweepTooLarge(f"{len(todo)} cases to run (more than {CONFIRM_ABOVE_CASES}): about "
-                            f"{progress.fmt_s(seconds)} on {workers} worker(s) ({how}); "
-                            "add --yes to start it")
+                            f"{progress.fmt_s(seconds)} on {on} ({how}); add --yes to start it")
     interrupts.set_hint(f"the finished cases are in {out / 'results.jsonl'}; run the same command to resume")
     with progress.Progress(len(todo), "sweep", "cases") as bar:
         s = run_sweep(config, out, workers=args.workers, backend=args.backend, address=args.address,
-                      progress=bar.say, retry_errors=args.retry_errors, bar=bar)
+                      progress=bar.say, retry_errors=args.retry_errors, bar=bar, threads=args.threads)
     print(f"{s.cases} cases: {s.skipped} finished before, {s.ok} ok, {s.error} error(s) this run "
           f"({s.identified} bundle(s) identified) in {s.wall_s:.1f} s")
     print(f"results: {out / 'results.csv'}, {out / 'results.jsonl'}")

@@ -5,7 +5,7 @@ import argparse
 import time
 
 from sma_mujoco import interrupts, progress
-from sma_mujoco.cli.args import add_material_argument, name_list
+from sma_mujoco.cli.args import add_material_argument, add_threads_arg, name_list
 from sma_mujoco.finger import trajectories
 from sma_mujoco.finger.constants import PHALANGES
 from sma_mujoco.io import check_output_file, write_json_atomic
@@ -21,7 +21,7 @@ def add_cli(subparsers) -> None:
                     "normal force (and the force at the wire's long-life stress, 172 MPa), the bundle\n"
                     "power, the wire temperature and the time to 90 % of the force, beside the design\n"
                     "target (>= 10 N distal at <= 45 W), the previous best SMA finger and the human\n"
-                    "maxima (docs/model.md §11.1, §11.2).",
+                    "maxima (docs/model.md §11.1, §11.2).  Every run at once on the batch engine.",
         epilog="Configs: energy_efficient (15/18/45, the default finger), full_human_force_capped (the "
                "sizing's\nwires for the Table 3-1 tip forces, at most 52 per module), plus each --wires.\n"
                "Rig: the other two joints are clamped at the posture, only the tested bundle is driven\n"
@@ -34,6 +34,7 @@ def add_cli(subparsers) -> None:
     p.add_argument("--postures", metavar="P[,P...]", default="all",
                    help=f"comma-separated postures or 'all' (default: all = {postures})")
     add_material_argument(p)
+    add_threads_arg(p, "load-cell runs")
     p.set_defaults(func=cmd_tipforce)
 
 
@@ -56,7 +57,7 @@ def cmd_tipforce(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     with progress.Progress(n_runs, "tipforce", "load-cell runs") as bar:
         result = run_benchmark(configs, postures=postures, progress=lambda m: bar.advance(1, m),
-                               base=FingerParams(material=args.material))
+                               base=FingerParams(material=args.material), threads=args.threads)
     wall = time.perf_counter() - t0
     print(format_table(result))
     n = sum(len(c["results"]) for c in result["configs"])

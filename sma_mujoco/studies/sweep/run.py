@@ -263,11 +263,15 @@ def _fan_out(runnable, models_dir: Path, workers, backend, address, threads, per
             take(res, then[res.index])
 
 
-def estimate_s(config: SweepConfig, todo: list[dict], workers: int, out: Path, say=None) -> tuple[float, str]:
-    """Seconds the cases ``todo`` will take on ``workers``, and how that was estimated:
-    from the finished rows in ``out`` if there are some, else by running one case here
-    (a calibration case; its result is not kept)."""
+def estimate_s(config: SweepConfig, todo: list[dict], workers: int, out: Path, say=None,
+               threads: int = 1) -> tuple[float, str]:
+    """Seconds the cases ``todo`` will take on ``workers`` processes of ``threads`` threads, and
+    how that was estimated: from the finished rows in ``out`` if there are some (a batched
+    row's ``wall_s`` already is its share of its batch: divided by the workers only), else by
+    running one case here alone (a calibration case, its result not kept; divided by the
+    workers and the threads, the most a batch can gain)."""
     walls = sorted(r["wall_s"] for r in finished_rows(out) if r.get("status") == "ok" and r.get("wall_s"))
+    at_once = max(workers, 1)
     if walls:
         per_case, how = walls[len(walls) // 2], f"median of {len(walls)} finished case(s)"
     else:
@@ -285,7 +289,8 @@ def estimate_s(config: SweepConfig, todo: list[dict], workers: int, out: Path, s
                     warnings.simplefilter("ignore")
                     run_case(case, str(out / "identifications"))
                 per_case, how = time.perf_counter() - t0, "one calibration case"
+                at_once *= max(threads, 1)
                 break
             except (ValueError, TypeError, FileNotFoundError):
                 continue
-    return per_case * len(todo) / max(workers, 1), how
+    return per_case * len(todo) / at_once, how
