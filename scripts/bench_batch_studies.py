@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The sweep and the tip-force benchmark on the batch engine against one run at a time, in one run.
 
-    python scripts/bench_batch_studies.py [--json PATH]
+    python scripts/bench_batch_studies.py [--repeats R] [--json PATH]
 
 * sweep: 16 short grip cycles (4 postures × 2 PIP gears × a-PID / open loop, fast pace) on the
   batch engine with 1 and 2 threads, and one case per task (``cases_per_batch=1``, the path
@@ -11,14 +11,17 @@
   (``tipforce_rig.measure`` in a loop, as the benchmark ran before) and on the batch engine
   with 1 and 2 threads; the rows checked equal.
 
-Wall times of one run each (a loaded machine makes them noisy: compare the ratios of one run).
-A warm-up sweep of two cases runs first, so that no figure includes numba's compilation.
+Each figure is the median wall time of ``repeats`` runs, the variants interleaved (run 1 of
+each, then run 2 of each …) so that a change in the machine's load touches them alike; the
+ratios are of those medians.  A warm-up sweep of two cases runs first, so that no figure
+includes numba's compilation.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
+import statistics
 import sys
 import tempfile
 import time
@@ -49,7 +52,7 @@ def _rows(out: Path) -> dict:
     return {r["case_id"]: {k: v for k, v in r.items() if k not in ("wall_s", "worker", "finished_at")} for r in rows}
 
 
-def bench_sweep(tmp: Path) -> dict:
+def bench_sweep(tmp: Path, repeats: int) -> dict:
     config = sweep.parse_config(tomllib.loads(SWEEP))
     n = len(sweep.expand(config))
     sweep.run_sweep(config, tmp / "warm", threads=1, only=lambda c: c["posture"] in ("tip_palmar", "fully_closed")
@@ -57,47 +60,51 @@ def bench_sweep(tmp: Path) -> dict:
     runs = {"batch_1_thread": dict(threads=1), "batch_2_threads": dict(threads=2),
             "one_case_per_task_1_worker": dict(workers=1, cases_per_batch=1),
             "one_case_per_task_2_workers": dict(workers=2, cases_per_batch=1)}
-    walls, rows = {}, {}
-    for name, kw in runs.items():
-        t0 = time.perf_counter()
-        s = sweep.run_sweep(config, tmp / name, **kw)
-        walls[name] = time.perf_counter() - t0
-        assert (s.ok, s.error) == (n, 0), (name, s)
-        rows[name] = _rows(tmp / name)
-        print(f"sweep {name}: {walls[name]:.1f} s", flush=True)
-    identical = all(r == rows["one_case_per_task_1_worker"] for r in rows.values())
+    times, rows = {name: [] for name in runs}, {}
+    for k in range(repeats):
+        for name, kw in runs.items():
+            t0 = time.perf_counter()
+            s = sweep.run_sweep(config, tmp / f"{name}_{k}", **kw)
+            times[name].append(time.perf_counter() - t0)
+            assert (s.ok, s.error) == (n, 0), (name, s)
+            rows[name, k] = _rows(tmp / f"{name}_{k}")
+            print(f"sweep {name} (run {k + 1}): {times[name][-1]:.1f} s", flush=True)
+    walls = {name: statistics.median(t) for name, t in times.items()}
+    identical = all(r == rows["one_case_per_task_1_worker", 0] for r in rows.values())
     base = walls["one_case_per_task_1_worker"]
-    return {"cycles": n, "wall_s": walls, "identical_rows": identical,
+    return {"cycles": n, "wall_s": walls, "runs_s": times, "identical_rows": identical,
             "speedup_vs_one_case_per_task_1_worker": {k: base / v for k, v in walls.items()},
             "thread_speedup": walls["batch_1_thread"] / walls["batch_2_threads"],
             "batch_2_threads_vs_2_workers": walls["one_case_per_task_2_workers"] / walls["batch_2_threads"]}
 
 
-def bench_tipforce() -> dict:
+def bench_tipforce(repeats: int) -> dict:
     params = [c.params() for c in tipforce.default_configs()]
     rigs = [(p, posture, ph) for p in params for posture in trajectories.posture_names() for ph in PHALANGES]
-    t0 = time.perf_counter()
-    one = [tipforce_rig.measure(*r).row() for r in rigs]
-    walls = {"one_at_a_time": time.perf_counter() - t0}
-    print(f"tipforce one at a time: {walls['one_at_a_time']:.1f} s", flush=True)
-    identical = True
-    for threads in (1, 2):
-        t0 = time.perf_counter()
-        many = [m.row() for m in tipforce_rig.measure_many(rigs, threads=threads)]
-        walls[f"batch_{threads}_thread{'s' if threads > 1 else ''}"] = w = time.perf_counter() - t0
-        identical &= many == one
-        print(f"tipforce batch, {threads} thread(s): {w:.1f} s", flush=True)
-    return {"runs": len(rigs), "wall_s": walls, "identical_rows": identical,
+    variants = {"one_at_a_time": lambda: [tipforce_rig.measure(*r).row() for r in rigs],
+                "batch_1_thread": lambda: [m.row() for m in tipforce_rig.measure_many(rigs, threads=1)],
+                "batch_2_threads": lambda: [m.row() for m in tipforce_rig.measure_many(rigs, threads=2)]}
+    times, rows = {name: [] for name in variants}, []
+    for k in range(repeats):
+        for name, fn in variants.items():
+            t0 = time.perf_counter()
+            rows.append(fn())
+            times[name].append(time.perf_counter() - t0)
+            print(f"tipforce {name} (run {k + 1}): {times[name][-1]:.1f} s", flush=True)
+    walls = {name: statistics.median(t) for name, t in times.items()}
+    identical = all(r == rows[0] for r in rows)
+    return {"runs": len(rigs), "wall_s": walls, "runs_s": times, "identical_rows": identical,
             "speedup_vs_one_at_a_time": {k: walls["one_at_a_time"] / v for k, v in walls.items()}}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3, metavar="R", help="runs of each variant (default 3)")
     ap.add_argument("--json", metavar="PATH", help="write the figures as JSON")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         result = {"cpus": len(os.sched_getaffinity(0)), "load_average": os.getloadavg(),
-                  "sweep": bench_sweep(Path(tmp)), "tipforce": bench_tipforce()}
+                  "sweep": bench_sweep(Path(tmp), args.repeats), "tipforce": bench_tipforce(args.repeats)}
     result["load_average_after"] = os.getloadavg()
     print(json.dumps(result, indent=2))
     if args.json:
