@@ -105,7 +105,7 @@ def run_benchmark(configs: Iterable | None = None, postures: Iterable[str] | Non
                   phalanges: Iterable[str] = PHALANGES,
                   progress: Callable[[str], None] | None = None,
                   base: finger.FingerParams | None = None, threads: int | None = None) -> dict:
-    """Every config × posture × phalanx; returns the issue's JSON structure.
+    """Every config × posture × phalanx; returns the JSON structure of ``tipforce --json``.
 
     ``configs``: :class:`Config` objects, ``{"name", "wires"}`` dicts or ``"a,b,c"``
     strings (default: :func:`default_configs`); ``postures`` default to all of

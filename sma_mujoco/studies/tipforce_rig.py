@@ -210,7 +210,7 @@ class Measurement:
         return self.trace.force_n[:, self.bundle] / self.wire_area_m2
 
     def row(self) -> dict:
-        """The issue's JSON row."""
+        """The benchmark's JSON row (one posture × phalanx)."""
         t90 = self.time_to_90pct_s
         return {"posture": self.posture, "phalanx": self.phalanx, "force_n": self.force_n,
                 "force_safe_n": self.force_safe_n, "power_w": self.power_w, "wire_temp_c": self.wire_temp_c,
