@@ -96,6 +96,8 @@ def cmd_explore(args: argparse.Namespace) -> int:
     print()
     for f in res["files"].values():
         print(f"wrote {f}")
+    if res["designs"]:
+        print(f"wrote {len(res['designs'])} design files ({res['designs'][0]} …): sma-finger rollout --design FILE")
     for t in res["top"]:
         print(f"wrote {t['table']}" + (f"  and {t['rrd']} (sma-finger replay {t['rrd']})" if "rrd" in t else ""))
     if args.json:

@@ -40,7 +40,15 @@ Format (every table optional; ``tasks/explore_example.toml``)::
     identify_levels = 21          # FOD levels of a bundle identification
 
     [constraints]
-    power_budget_w = 45.0
+    power_budget_w = 45.0         # the tip-force benchmark's power (three bundles at I_max, steady, + fans)
+    peak_power_w = 45.0           # optional: the grip cycles' peak electrical power (+ fans) at most this
+    max_hold_temp_c = 100.0       # optional: the hottest wire during every hold at most this
+
+Objectives (``[study] objectives``, 2…4 of them): ``tip_force_safe_n`` / ``tip_force_max_n``
+(distal, cylindrical grip, fatigue-safe / blocked), ``power_w``, ``formation_fast_s`` and
+``release_lag_s`` (worst posture), ``fist_tip_force_n`` (distal blocked force at the fully
+closed fist; ``tipforce_postures`` must hold ``fully_closed``) and ``hold_temp_c`` (hottest
+wire during the holds).
 
 The defaults are the study's: wires 1…52 (one palm module), its 15/18/45 design
 inside every range, bundle length at most 66 mm (the longest that fits the palm,
@@ -60,12 +68,18 @@ from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr, Validat
 
 from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.finger.constants import JOINTS, MAX_WIRES_PER_MODULE
-from sma_mujoco.wire.materials import FLEXINOL_150UM, FLEXINOL_300UM, WireMaterial
+from sma_mujoco.finger.design import (  # noqa: F401  (the design's constants and cooling labels, named once)
+    DIAMETERS_UM,
+    HEAT_SINK_DEFAULT_W_K,
+    MAX_PULLEY_RADIUS_MM,
+    PALM_MAX_BUNDLE_LENGTH_MM,
+    PRESET_OF_DIAMETER_UM,
+    STUDY_DESIGN,
+    cooling_label,
+    parse_cooling_label,
+)
+from sma_mujoco.wire.materials import WireMaterial
 
-PALM_MAX_BUNDLE_LENGTH_MM = 66.0  # the longest bundle that fits the palm (the study; docs/model.md §1.1)
-MAX_PULLEY_RADIUS_MM = 6.0       # FingerParams: the tendon guides sit 6 mm from each joint
-DIAMETERS_UM = (150, 300)
-PRESET_OF_DIAMETER_UM = {150: FLEXINOL_150UM, 300: FLEXINOL_300UM}  # the wire of each diameter choice
 CONTROLLERS = KINDS
 OBJECTIVES = {                   # name → Optuna direction
     "tip_force_safe_n": "maximize",
@@ -73,42 +87,18 @@ OBJECTIVES = {                   # name → Optuna direction
     "power_w": "minimize",
     "formation_fast_s": "minimize",
     "release_lag_s": "minimize",
+    "fist_tip_force_n": "maximize",   # distal blocked force at the fully closed fist
+    "hold_temp_c": "minimize",        # hottest wire during the holds
 }
 DEFAULT_OBJECTIVES = ("tip_force_safe_n", "power_w", "formation_fast_s", "release_lag_s")
 SAMPLERS = ("tpe", "nsga2")
 VERDICT_POSTURE = "cylindrical"  # tipforce.VERDICT_POSTURE: the grip of Table 3-1
-STUDY_DESIGN = {"wires": (15, 18, 45), "gears": (1.0, 1.6, 1.3), "pulley_radius_mm": 2.3,
-                "bundle_length_mm": 66.0, "diameter_um": 150, "cooling": ("none", "none", "none")}
-HEAT_SINK_DEFAULT_W_K = 2.666e-3  # heat.HEAT_SINK_ALUMINIUM_W_K (checked in tests)
+FIST_POSTURE = "fully_closed"    # the posture of the fist_tip_force_n objective
 MAX_SEED = 2**32 - 1             # the samplers' seeds are numpy's 32-bit seeds
 
 
 class ConfigError(ValueError):
     """An explorer config that cannot be used; the message names the file and the key."""
-
-
-# ----------------------------------------------------------------------------- cooling labels
-def cooling_label(kind: str, air_speed_m_s: float = 0.0, conductance_w_k: float = 0.0) -> str:
-    """A cooling choice as one string (Optuna's categorical values must be plain):
-    ``none``, ``heat_sink`` (the calibrated aluminium sink), ``heat_sink@<k>W/K``,
-    ``forced_air@<U>m/s``."""
-    if kind == "none":
-        return "none"
-    if kind == "heat_sink":
-        return "heat_sink" if math.isclose(conductance_w_k, HEAT_SINK_DEFAULT_W_K) else f"heat_sink@{conductance_w_k:g}W/K"
-    return f"forced_air@{air_speed_m_s:g}m/s"
-
-
-def parse_cooling_label(label: str):
-    """The :class:`sma_mujoco.finger.BundleCooling` of a label (:func:`cooling_label`)."""
-    from sma_mujoco.finger import BundleCooling
-
-    kind, _, value = label.partition("@")
-    if kind == "heat_sink" and value:
-        return BundleCooling("heat_sink", conductance_w_k=float(value.removesuffix("W/K")))
-    if kind == "forced_air" and value:
-        return BundleCooling("forced_air", air_speed_m_s=float(value.removesuffix("m/s")))
-    return BundleCooling(kind)
 
 
 # ----------------------------------------------------------------------------- schema
@@ -183,6 +173,8 @@ class _EvaluationTable(BaseModel):
 class _ConstraintsTable(BaseModel):
     model_config = _STRICT
     power_budget_w: Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)] = 45.0
+    peak_power_w: Optional[Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]] = None
+    max_hold_temp_c: Optional[Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]] = None
 
 
 class _Config(BaseModel):
@@ -298,6 +290,12 @@ class Evaluation:
 @dataclass(frozen=True)
 class Constraints:
     power_budget_w: float
+    peak_power_w: float | None = None      # None: not constrained
+    max_hold_temp_c: float | None = None   # None: not constrained
+
+    def fingerprint(self) -> dict:
+        """The constraints that are set (an unset optional one leaves a study's fingerprint as it was)."""
+        return {k: v for k, v in asdict(self).items() if v is not None}
 
 
 @dataclass(frozen=True)
@@ -332,7 +330,7 @@ class ExploreConfig:
         space = {k: v for k, v in asdict(self.space).items() if k != "materials"}
         fp = {"objectives": list(self.study.objectives), "sampler": self.study.sampler,
               "space": space, "evaluation": asdict(self.evaluation),
-              "constraints": asdict(self.constraints)}
+              "constraints": self.constraints.fingerprint()}
         if any(not self.space.materials[d].is_preset for d in self.space.diameter_um):
             fp["materials"] = {str(d): self.space.materials[d].key for d in self.space.diameter_um}
         return json.loads(json.dumps(fp))
@@ -472,6 +470,9 @@ def _resolve(cfg: _Config, data: dict, source: str) -> ExploreConfig:
     if VERDICT_POSTURE not in tip_postures:
         fail("evaluation.tipforce_postures", f"must include {VERDICT_POSTURE!r}: the tip-force objectives are "
                                              f"measured at the cylindrical grip, got {list(tip_postures)}")
+    if "fist_tip_force_n" in s.objectives and FIST_POSTURE not in tip_postures:
+        fail("evaluation.tipforce_postures", f"must include {FIST_POSTURE!r}: the fist_tip_force_n objective is "
+                                             f"measured there, got {list(tip_postures)}")
     _check_cycles(postures, e)
     return ExploreConfig(
         source=source,
@@ -480,7 +481,8 @@ def _resolve(cfg: _Config, data: dict, source: str) -> ExploreConfig:
                           diameter_um=diameters, controller=tuple(_as_list(d.controller)), cooling=tuple(cooling)),
         evaluation=Evaluation(postures, e.pace, tip_postures, e.settle_s, e.hold_s, e.release_tail_s,
                               e.identify_levels),
-        constraints=Constraints(cfg.constraints.power_budget_w),
+        constraints=Constraints(cfg.constraints.power_budget_w, cfg.constraints.peak_power_w,
+                                cfg.constraints.max_hold_temp_c),
         raw=data)
 
 

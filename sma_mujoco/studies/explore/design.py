@@ -1,68 +1,10 @@
-"""One actuation design of the finger, and how a trial draws it from the design space."""
+"""How a trial draws a design from the design space (the design itself: :mod:`sma_mujoco.finger.design`)."""
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from sma_mujoco.finger.design import Design, study_design
+from sma_mujoco.studies.explore.config import JOINTS, DesignSpace, FloatVar, IntVar
 
-from sma_mujoco.studies.explore.config import (
-    JOINTS,
-    PRESET_OF_DIAMETER_UM,
-    STUDY_DESIGN,
-    DesignSpace,
-    FloatVar,
-    IntVar,
-    parse_cooling_label,
-)
-from sma_mujoco.wire.materials import WireMaterial
-
-
-@dataclass(frozen=True)
-class Design:
-    """The explorer's design variables (units as named); :meth:`finger_params` builds the finger."""
-
-    wires: tuple[int, int, int]          # MCP, PIP, DIP
-    gears: tuple[float, float, float]    # displacement ratio G per joint
-    pulley_radius_mm: float              # active (and passive) elements
-    bundle_length_mm: float
-    diameter_um: int
-    cooling: tuple[str, str, str]        # labels (config.cooling_label)
-    controller: str = "apid"
-    material: WireMaterial | None = None  # the wire (None: the Flexinol preset of diameter_um)
-
-    def __post_init__(self):
-        if self.material is None:
-            object.__setattr__(self, "material", PRESET_OF_DIAMETER_UM[self.diameter_um])
-        elif not math.isclose(self.material.diameter_m, self.diameter_um * 1e-6):
-            raise ValueError(f"design: material {self.material.key} is not a {self.diameter_um} um wire")
-
-    def finger_params(self):
-        from sma_mujoco.finger import FingerParams
-
-        return FingerParams(wires=dict(zip(JOINTS, self.wires)), gear=dict(zip(JOINTS, self.gears)),
-                            pulley_radius_m=self.pulley_radius_mm / 1e3, passive_radius_m=self.pulley_radius_mm / 1e3,
-                            bundle_length_m=self.bundle_length_mm / 1e3, material=self.material,
-                            cooling={j: parse_cooling_label(c) for j, c in zip(JOINTS, self.cooling)})
-
-    def to_json(self) -> dict:
-        """The design as the ``explore --json`` contract writes it (keys exactly)."""
-        return {"wires": list(self.wires), "gears": list(self.gears), "pulley_radius_mm": self.pulley_radius_mm,
-                "bundle_length_mm": self.bundle_length_mm, "diameter_um": self.diameter_um,
-                "cooling": list(self.cooling)}
-
-    def label(self) -> str:
-        w, g = "/".join(map(str, self.wires)), "/".join(f"{x:g}" for x in self.gears)
-        cool = self.cooling[0] if len(set(self.cooling)) == 1 else "/".join(self.cooling)
-        wire = f"{self.diameter_um} um" + ("" if self.material.is_preset else f" ({self.material.key})")
-        return (f"{w} x {wire}, G {g}, r {self.pulley_radius_mm:g} mm, L {self.bundle_length_mm:g} mm, "
-                f"{cool}, {self.controller}")
-
-
-def study_design(controller: str = "apid", material: WireMaterial | None = None) -> Design:
-    """The study's hand-sized finger: 15/18/45 × 150 µm, G 1/1.6/1.3, 2.3 mm, 66 mm, natural cooling
-    (``material``: its 150 µm wire, default the preset)."""
-    d = STUDY_DESIGN
-    return Design(tuple(d["wires"]), tuple(d["gears"]), d["pulley_radius_mm"], d["bundle_length_mm"],
-                  d["diameter_um"], tuple(d["cooling"]), controller, material)
+__all__ = ["Design", "params_of", "study_design", "suggest"]
 
 
 def _round(v: float) -> float:

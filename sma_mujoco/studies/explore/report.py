@@ -15,6 +15,9 @@ once, as its first trial.  Output files (all written atomically):
   formation time, every other trial grey (infeasible ones as crosses), the study's
   15/18/45 design marked, the power budget dashed;
 * ``summary.json`` — the comparison with the baseline (:func:`against_baseline`);
+* ``design_<rank>.toml`` — each front member as a design file (rank 1 = first in
+  ``front.json``), which every finger command runs with ``--design FILE``
+  (:mod:`sma_mujoco.finger.design`);
 * ``top/`` — the top front designs' grip cycles: ``trial_<n>.json`` / ``.txt`` (the
   rollout table over every posture × pace, judged against the design's physical
   limits) and one recording ``trial_<n>_cylindrical_<pace>.rrd`` of the first.
@@ -23,6 +26,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -30,7 +34,8 @@ from sma_mujoco.io import atomic_path, write_json_atomic
 from sma_mujoco.studies.explore.config import JOINTS, OBJECTIVES, ExploreConfig
 from sma_mujoco.studies.explore.design import Design
 
-OBJECTIVE_KEYS = tuple(OBJECTIVES)
+OBJECTIVE_KEYS = ("tip_force_safe_n", "tip_force_max_n", "power_w", "formation_fast_s", "release_lag_s")  # the contract's
+EXTRA_OBJECTIVES = tuple(k for k in OBJECTIVES if k not in OBJECTIVE_KEYS)  # measured too, in the CSVs
 
 
 @dataclass(frozen=True)
@@ -122,7 +127,8 @@ def contract(name: str, storage: str, n_completed: int, base: dict, front_rows: 
             "front": [r.entry() for r in front_rows]}
 
 
-CONSTRAINT_COLUMNS = ("power_budget_w", "stroke_deg", "wire_temp_c", "palm_space", "never_formed", "never_released")
+CONSTRAINT_COLUMNS = ("power_budget_w", "stroke_deg", "wire_temp_c", "palm_space", "never_formed", "never_released",
+                      "peak_power_w", "hold_temp_c")
 
 
 def _csv_row(r: Row) -> dict:
@@ -134,6 +140,7 @@ def _csv_row(r: Row) -> dict:
                 "diameter_um": d["diameter_um"]})
     row.update({f"cooling_{j}": c for j, c in zip(JOINTS, d["cooling"])})
     row.update({k: r.objectives[k] for k in OBJECTIVE_KEYS})
+    row.update({k: r.objectives.get(k) for k in EXTRA_OBJECTIVES})
     row.update({f"constraint_{k}": r.constraints.get(k) for k in CONSTRAINT_COLUMNS})
     row.update({"max_wire_temp_c": r.measured.get("max_wire_temp_c"), "grip_energy_j": r.measured.get("grip_energy_j")})
     return row
@@ -194,6 +201,33 @@ def plot_front(path: Path, all_rows: list[Row], front_rows: list[Row], base: dic
     finally:
         plt.close(fig)
     return path
+
+
+def design_of(r: Row, cfg: ExploreConfig, study: str = "") -> Design:
+    """The front member's :class:`Design`, on the study's wire of its diameter, named after its trial."""
+    name = re.sub(r"[^A-Za-z0-9_+.-]", "-", f"{study}-trial{r.number}" if study else f"trial{r.number}").lstrip("-._+")
+    return replace(r.as_design(), material=cfg.space.materials[r.design["diameter_um"]], name=name[:64] or "design")
+
+
+def write_designs(out: Path, front_rows: list[Row], cfg: ExploreConfig, study: str = "") -> list[Path]:
+    """One design file per front member, ``design_<rank>.toml`` (rank 1 first, the front's order), each
+    written atomically; design files of an earlier, longer front are removed."""
+    out = Path(out)
+    for old in out.glob("design_*.toml"):
+        if re.fullmatch(r"design_\d+\.toml", old.name):
+            old.unlink(missing_ok=True)
+    paths = []
+    for rank, r in enumerate(front_rows, start=1):
+        d = design_of(r, cfg, study)
+        o = r.objectives
+        header = (f"Front member {rank} of the explorer study {study!r} ({cfg.source}), trial {r.number}:\n"
+                  + ", ".join(f"{k} {v:.4g}" for k, v in o.items()) + "\n"
+                  f"Run it: sma-finger rollout --design {out / f'design_{rank}.toml'}")
+        path = out / f"design_{rank}.toml"
+        with atomic_path(path, suffix=".toml.part") as tmp:
+            Path(tmp).write_text(d.to_toml(header), encoding="utf-8")
+        paths.append(path)
+    return paths
 
 
 def format_front(front_rows: list[Row], base: dict, limit: int = 15) -> str:

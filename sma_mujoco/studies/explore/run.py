@@ -210,6 +210,7 @@ def _run(study, cfg: ExploreConfig, out: Path, target: int, workers: int, backen
     if json_path is not None:
         write_json_atomic(json_path, result)
     report.write_csv(out / "front.csv", front_rows)
+    designs = report.write_designs(out, front_rows, cfg, name)
     report.write_csv(out / "trials.csv", all_rows)
     report.plot_front(out / "front.png", all_rows, front_rows, base, cfg.constraints.power_budget_w)
     cmp = report.against_baseline(all_rows, base, cfg.study.objectives)
@@ -222,7 +223,8 @@ def _run(study, cfg: ExploreConfig, out: Path, target: int, workers: int, backen
                     "front_png": out / "front.png", "summary": out / "summary.json"}
     say(f"report written in {time.perf_counter() - t0:.0f} s")
     return {"contract": result, "comparison": cmp, "front_rows": front_rows, "top": tops,
-            "files": {k: str(v) for k, v in result_files.items()}, "out": str(out), "baseline": base}
+            "files": {k: str(v) for k, v in result_files.items()}, "designs": [str(p) for p in designs],
+            "out": str(out), "baseline": base}
 
 
 class Interrupted(Exception):

@@ -471,7 +471,7 @@ class Objective:
         raise optuna.TrialPruned(f"the study has its {self.target} trials without this one")
 
     def _measure(self, trial):
-        from sma_mujoco.studies.explore.evaluate import CONSTRAINTS, evaluate
+        from sma_mujoco.studies.explore.evaluate import evaluate
 
         design = suggest(trial, self.cfg.space)
         trial.set_user_attr("design", design.to_json())
@@ -484,8 +484,8 @@ class Objective:
         # Optuna's constraints (≤ 0 met): Trial.set_constraint is what Optuna 5 has in place of the
         # samplers' constraints_func (deprecated in 5.0); TPE and NSGA-II rank an infeasible trial
         # below every feasible one by the sum of its violations, and study.best_trials skips it
-        for k in CONSTRAINTS:
-            trial.set_constraint(k, res["constraints"][k])
+        for k, v in res["constraints"].items():   # the fixed ones (evaluate.CONSTRAINTS), then the config's
+            trial.set_constraint(k, v)
         trial.set_user_attr("objectives", res["objectives"])
         trial.set_user_attr("constraints", res["constraints"])
         trial.set_user_attr("feasible", res["feasible"])

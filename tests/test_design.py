@@ -1,0 +1,135 @@
+"""Designs as values (sma_mujoco.finger.design): the design file, its checks, the built-in designs."""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import pytest
+
+from sma_mujoco.finger import FingerParams
+from sma_mujoco.finger import design as fd
+from sma_mujoco.wire.materials import FLEXINOL_150UM, FLEXINOL_300UM
+
+GOOD = """\
+wires = [13, 11, 48]
+gears = [0.8, 1.65, 1.35]
+pulley_radius_mm = 2.3
+bundle_length_mm = 66.0
+cooling = "none"
+"""
+
+
+def _write(tmp_path, text: str, name: str = "d.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_the_study_design_is_the_default_finger():
+    d = fd.load_design("study")
+    assert d == fd.study_design() and d.name == "study"
+    assert d.finger_params() == FingerParams()
+    assert d.check() is d
+
+
+def test_toml_round_trip_gives_the_same_design(tmp_path):
+    lab = replace(FLEXINOL_150UM, name="lab", af_c=80.5)
+    designs = [fd.study_design(),
+               fd.Design((13, 11, 48), (0.8, 1.65, 1.35), 2.3, 66.0, 150, ("none",) * 3, name="example"),
+               fd.Design((4, 6, 12), (1.0, 1.55, 1.2), 2.1, 56.0, 300, ("heat_sink", "forced_air@0.3m/s",
+                                                                          "heat_sink@0.004W/K"), "pid", name="big"),
+               fd.Design((10, 12, 40), (1.1, 1.7, 1.45), 2.4, 60.0, 150, ("none",) * 3, material=lab, name="lab")]
+    for d in designs:
+        text = d.to_toml("a header line")
+        path = _write(tmp_path, text, f"{d.name}.toml")
+        back = fd.Design.from_toml(path)
+        assert back == d and back.name == d.name and back.material == d.material
+        assert back.to_toml("a header line") == text
+        assert back.fingerprint == d.fingerprint
+    assert len({d.fingerprint for d in designs}) == len(designs)
+
+
+def test_a_file_without_the_optional_keys_is_the_study_finger_but_for_what_it_says(tmp_path):
+    d = fd.Design.from_toml(_write(tmp_path, GOOD, "winner.toml"))
+    assert d.wires == (13, 11, 48) and d.gears == (0.8, 1.65, 1.35) and d.name == "winner"
+    assert d.material == FLEXINOL_150UM and d.cooling == ("none",) * 3 and d.controller == "apid"
+    thick = GOOD.replace("[13, 11, 48]", "[3, 3, 9]") + 'material = "300um"\n'
+    assert fd.Design.from_toml(_write(tmp_path, thick)).diameter_um == 300
+
+
+@pytest.mark.parametrize("text, key, why", [
+    (GOOD + "wire_count = 3\n", "wire_count", "unknown key"),
+    (GOOD.replace("[13, 11, 48]", '"many"'), "wires", "array of 3"),
+    (GOOD.replace("[13, 11, 48]", "[13, 11.5, 48]"), "wires[1]", "integer"),
+    (GOOD.replace("1.35]", '"fast"]'), "gears[2]", "finite number"),
+    (GOOD.replace("66.0", "70.0"), "bundle_length_mm", "70 mm does not fit the palm"),
+    (GOOD.replace("[13, 11, 48]", "[40, 40, 40]"), "wires", "60.0 W"),
+    (GOOD.replace("[13, 11, 48]", "[13, 60, 48]"), "wires", "60 wires"),
+    (GOOD + 'controller = "mpc"\n', "controller", "must be one of"),
+    (GOOD.replace('"none"', '"ice"'), "cooling[0]", "unknown cooling kind"),
+    (GOOD + "diameter_um = 200\n", "diameter_um", "150, 300"),
+    (GOOD + 'material = "300um"\ndiameter_um = 150\n', "diameter_um", "300 um wire"),
+    (GOOD + 'material = "nowhere.toml"\n', "material", "no such material file"),
+    (GOOD.replace("wires", "# wires"), "wires", "missing"),
+    (GOOD + "pulley_radius_mm = 2.3\n", "", "not valid TOML"),
+])
+def test_a_bad_design_file_is_one_line_naming_the_file_and_the_key(tmp_path, text, key, why):
+    path = _write(tmp_path, text)
+    with pytest.raises(fd.DesignError) as exc:
+        fd.Design.from_toml(path)
+    msg = str(exc.value)
+    assert "\n" not in msg and msg.startswith(f"{path}: {key}") and why in msg, msg
+
+
+def test_the_power_budget_refusal_names_the_power_that_breaks_it(tmp_path):
+    d = fd.Design((40, 40, 40), (1.0, 1.6, 1.3), 2.3, 66.0, 150, ("none",) * 3)
+    assert 59.5 < d.power_w() < 60.5
+    with pytest.raises(fd.DesignError, match=r"120 wires .* draw 60\.0 W .* over the 45 W budget"):
+        d.check()
+    assert d.check(budget_w=61.0) is d
+
+
+def test_power_is_the_bundles_at_their_max_current():
+    s = fd.study_design()
+    # steady (austenite) I²R is what the tip-force benchmark measures (39.2 W), cold (martensite)
+    # the grip cycles' peak (44.8 W; docs/model.md §10): each within its 0.5 % of the measured one
+    assert math.isclose(s.power_w(), 39.2, rel_tol=0.006) and math.isclose(s.peak_power_w(), 44.8, rel_tol=0.005)
+    fan = fd.Design((15, 18, 45), (1.0, 1.6, 1.3), 2.3, 66.0, 150, ("forced_air@0.3m/s",) + ("none",) * 2)
+    assert fan.power_w() - s.power_w() == pytest.approx(fd.parse_cooling_label("forced_air@0.3m/s").fan_power_w)
+    thick = fd.Design((3, 3, 9), (1.0, 1.6, 1.3), 2.3, 66.0, 300, ("none",) * 3)
+    assert thick.material == FLEXINOL_300UM and thick.power_w() > 15 * 2.0
+
+
+def test_the_recommended_design_resolves_and_fits_the_palm():
+    d = fd.load_design("recommended")
+    assert d.name == "recommended" and d.check() is d
+    assert d != fd.study_design() and d.peak_power_w() <= fd.POWER_BUDGET_W
+    assert fd.builtin_path("recommended").is_file()
+
+
+@pytest.mark.parametrize("text, why", [("", "expected study | recommended"), ("fist", "not a built-in design"),
+                                       ("missing.toml", "no such design file")])
+def test_an_unknown_design_name_is_one_line(text, why):
+    with pytest.raises(fd.DesignError, match=why):
+        fd.load_design(text)
+
+
+def test_the_design_module_constants_are_the_models():
+    from sma_mujoco.control.kinds import KINDS
+    from sma_mujoco.finger import MAX_WIRES_PER_MODULE
+    from sma_mujoco.wire import heat
+
+    assert fd.CONTROLLERS == KINDS and fd.HEAT_SINK_DEFAULT_W_K == heat.HEAT_SINK_ALUMINIUM_W_K
+    assert fd.MAX_WIRES_PER_MODULE == MAX_WIRES_PER_MODULE and fd.PALM_MAX_BUNDLE_LENGTH_MM == 66.0
+
+
+def test_identifications_of_the_study_design_are_the_shipped_bundles(tmp_path):
+    from sma_mujoco.control import artifacts
+    from sma_mujoco.studies import identifications as ids
+
+    s = fd.study_design()
+    assert ids.per_bundle(s) and not ids.per_bundle(replace(s, bundle_length_mm=56.0))
+    assert not ids.per_bundle(replace(s, cooling=("heat_sink", "none", "none")))
+    models = ids.identifications_for(s, tmp_path)
+    assert [m.created for m in models] == [m.created for m in artifacts.load_bundle_identifications(FingerParams())]
+    assert not any(tmp_path.iterdir())   # nothing identified, nothing written
