@@ -133,3 +133,42 @@ def test_identifications_of_the_study_design_are_the_shipped_bundles(tmp_path):
     models = ids.identifications_for(s, tmp_path)
     assert [m.created for m in models] == [m.created for m in artifacts.load_bundle_identifications(FingerParams())]
     assert not any(tmp_path.iterdir())   # nothing identified, nothing written
+
+
+def test_side_by_side_puts_each_designs_figures_in_its_column():
+    from sma_mujoco.studies import compare
+
+    def rollout(form, thold):
+        return {"rollouts": [{"posture": "fully_closed", "pace": "fast", "formation_time_s": form,
+                              "formation_min_s": form - 0.1, "release_lag_s": 3.0, "max_wire_temp_hold_c": thold,
+                              "peak_power_w": 44.0}]}
+
+    def tips(blocked, safe, power):
+        return {"configs": [{"name": "x", "total_power_w": power, "results": [
+            {"posture": "fully_closed", "phalanx": "distal", "force_n": blocked, "force_safe_n": safe},
+            {"posture": "fully_closed", "phalanx": "proximal", "force_n": 99.0, "force_safe_n": 99.0}]}]}
+
+    text = compare.side_by_side([("study", rollout(2.02, 117.4), tips(0.54, 0.53, 39.2)),
+                                 ("recommended", rollout(1.11, 88.6), tips(7.31, 7.05, 37.9))])
+    fist = next(line for line in text.splitlines() if line.startswith("fully_closed"))
+    left, right = fist.split("|")
+    assert "2.02" in left and "117" in left and "1.11" in right and "89" in right
+    force = next(line for line in text.splitlines() if line.startswith("fully_closed") and "/" in line)
+    assert force.index("0.54") < force.index("7.31") and "99" not in force
+    assert "39.2" in text and "37.9" in text
+
+
+def test_a_sweep_on_a_design_runs_its_cases_on_that_finger(tmp_path):
+    from sma_mujoco.studies.sweep import cases as sc
+    from sma_mujoco.studies.sweep.config import load_config
+
+    path = _write(tmp_path, '[sweep]\npostures = ["lateral"]\npaces = ["fast"]\n[[variant]]\nname = "base"\n'
+                            '[[variant]]\nname = "pip 20"\ndesign = { wires = { pip = 20 } }\n', "sweep.toml")
+    cfg = load_config(path)
+    plain = sc.expand(cfg)
+    assert [c["id"] for c in sc.expand(sc.with_design(cfg, fd.study_design()))] == [c["id"] for c in plain]
+    d = fd.Design((13, 11, 48), (0.8, 1.65, 1.35), 2.2, 60.0, 150, ("forced_air@0.3m/s", "none", "heat_sink"), "pid")
+    base, pip20 = sc.expand(sc.with_design(cfg, d))
+    assert sc.resolve(base).params == d.finger_params() and sc.resolve(base).kind == "pid"
+    assert sc.resolve(pip20).params.wires == {"mcp": 13, "pip": 20, "dip": 48}   # the config's keys win
+    assert base["id"] != plain[0]["id"]

@@ -95,6 +95,9 @@ BAD = [
     ("[evaluation]\ntipforce_postures = ['lateral']", "must include 'cylindrical'"),
     ("[evaluation]\nrelease_tail_s = 0.0", "evaluation.release_tail_s"),
     ("[constraints]\npower_budget_w = nan", "constraints.power_budget_w"),
+    ("[constraints]\nmax_hold_temp_c = -5.0", "constraints.max_hold_temp_c: must be > 0"),
+    ("[study]\nobjectives = ['fist_tip_force_n', 'power_w']\n[evaluation]\ntipforce_postures = ['cylindrical']",
+     "evaluation.tipforce_postures: must include 'fully_closed'"),
     ("[constraints]\nbudget = 40.0", "constraints.budget: unknown key in [constraints] 'budget'"),
 ]
 
@@ -305,6 +308,35 @@ def test_outputs_are_written(tiny_run):
     assert Path(top["rrd"]).stat().st_size > 0 and Path(top["json"]).exists()
     table = json.loads(Path(top["json"]).read_text())
     assert len(table["rollouts"]) == 12 and "limits" in table
+
+
+def test_the_explorer_writes_a_design_file_per_front_member_that_loads_back(tiny_run):
+    from sma_mujoco.finger.design import Design
+
+    cfg, res, _ = tiny_run
+    out = Path(res["out"])
+    assert [Path(p).name for p in res["designs"]] == [f"design_{k}.toml" for k in range(1, len(res["front_rows"]) + 1)]
+    for path, row, entry in zip(res["designs"], res["front_rows"], res["contract"]["front"]):
+        d = Design.from_toml(path)
+        assert d == report.design_of(row, cfg, "tiny") and d.to_json() == entry["design"]
+        assert d.finger_params().wires == dict(zip(("mcp", "pip", "dip"), entry["design"]["wires"]))
+    assert sorted(p.name for p in out.glob("design_*.toml")) == sorted(Path(p).name for p in res["designs"])
+
+
+def test_a_designs_power_at_i_max_is_the_benchmarks(tiny_run):
+    from sma_mujoco.finger.design import study_design
+
+    _, res, _ = tiny_run
+    measured = res["baseline"]["objectives"]["power_w"]
+    assert study_design().power_w() <= measured <= 1.01 * study_design().power_w()
+
+
+def test_every_trial_records_its_hold_temperature_and_peak_power(tiny_run):
+    cfg, res, _ = tiny_run
+    for r in report.rows(st._optuna().load_study(study_name="tiny", storage=st.default_storage(Path(res["out"])))):
+        m = r.measured
+        assert r.objectives["hold_temp_c"] == m["max_wire_temp_hold_c"] <= m["max_wire_temp_c"]
+        assert 0 < m["peak_power_w"] <= 60 and "fist_tip_force_n" not in r.objectives  # no fist in TINY's benchmark
 
 
 def test_same_seed_and_budget_give_the_same_front(tiny_run, tmp_path):

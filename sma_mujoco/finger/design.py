@@ -23,8 +23,10 @@ A file that breaks a rule is one :class:`DesignError` line naming the file and t
 bundles draw more than the 45 W budget at their maximum current is refused with its
 power (:meth:`Design.power_w`, the explorer's ``power_w`` check).
 
-This module imports only the wire presets and the finger's constants (the finger model,
-for ``finger_params`` and the cooling's fan power, is imported where it is used).
+This module imports only the wire presets and the finger's constants: a command line parses
+``--design`` without loading the model (the finger model, for ``finger_params`` and a cooling
+assist's checks and fan power, is imported where it is used).  The file is checked by hand,
+not by a pydantic schema as the study configs are, for the same reason.
 """
 from __future__ import annotations
 
@@ -85,6 +87,8 @@ def parse_cooling_label(label: str):
 
 def _cooling_of(value) -> str:
     """A cooling label from a label or a table (``BundleCooling.parse``'s forms); ValueError says why."""
+    if value == "none":   # natural cooling: nothing to check (and the finger model stays unloaded)
+        return "none"
     from sma_mujoco.finger.model import BundleCooling
 
     if isinstance(value, str) and "@" in value:
@@ -145,7 +149,8 @@ class Design:
 
     # ------------------------------------------------------------------------- power and the palm
     def fan_power_w(self) -> float:
-        return float(sum(parse_cooling_label(c).fan_power_w for c in self.cooling))
+        """The fans of the forced-air bundles (a heat sink or still air draws none)."""
+        return float(sum(parse_cooling_label(c).fan_power_w for c in self.cooling if c.startswith("forced_air")))
 
     def power_w(self) -> float:
         """The finger's power with every bundle at I_max, steady (the wires austenitic, Joule heating

@@ -50,6 +50,37 @@ def _merge(base: dict, over: dict) -> dict:
 
 
 
+def design_table(design) -> dict:
+    """A :class:`~sma_mujoco.finger.design.Design` as a sweep's ``[design]`` (and ``[controller]``) tables:
+    the keys of ``FingerParams`` it sets, the wire aside (it travels as the cases' material)."""
+    from sma_mujoco.finger.design import parse_cooling_label
+
+    r = design.pulley_radius_mm / 1e3
+    cooling = {}
+    for j, label in zip(finger.JOINTS, design.cooling):
+        c = parse_cooling_label(label)
+        cooling[j] = {"kind": c.kind, **({"air_speed_m_s": c.air_speed_m_s} if c.kind == "forced_air" else {}),
+                      **({"conductance_w_k": c.conductance_w_k} if c.kind == "heat_sink" else {})}
+    tables = {"design": {"wires": dict(zip(finger.JOINTS, map(int, design.wires))),
+                         "gear": dict(zip(finger.JOINTS, map(float, design.gears))),
+                         "pulley_radius_m": r, "passive_radius_m": r,
+                         "bundle_length_m": design.bundle_length_mm / 1e3, "cooling": cooling}}
+    if design.controller != "apid":
+        tables["controller"] = {"kind": design.controller}
+    return tables
+
+
+def with_design(config: SweepConfig, design) -> SweepConfig:
+    """The sweep on another finger (``sweep --design``): the design's tables (:func:`design_table`) are the
+    base of every case, the config's own keys override them, and its wire is the wire of the cases whose
+    design names none.  The study's design changes nothing (its cases keep their ids)."""
+    from sma_mujoco.finger.design import study_design
+
+    if design == study_design(material=design.material) and design.diameter_um == 150:
+        return dataclasses.replace(config, material=design.material)
+    return dataclasses.replace(config, base=_merge(design_table(design), config.base), material=design.material)
+
+
 def _prune(tables: dict) -> dict:
     """Drop empty tables, so that ``{}`` and an absent table are the same case."""
     out = {}
