@@ -66,7 +66,7 @@ from typing import Annotated, Literal, Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr, ValidationError
 
-from sma_mujoco.control.kinds import KINDS
+from sma_mujoco.control.kinds import KINDS, MAX_SEED  # the samplers' seeds are numpy's 32-bit seeds
 from sma_mujoco.finger.constants import JOINTS, MAX_WIRES_PER_MODULE
 from sma_mujoco.finger.design import (  # noqa: F401  (the design's constants and cooling labels, named once)
     DIAMETERS_UM,
@@ -94,7 +94,6 @@ DEFAULT_OBJECTIVES = ("tip_force_safe_n", "power_w", "formation_fast_s", "releas
 SAMPLERS = ("tpe", "nsga2")
 VERDICT_POSTURE = "cylindrical"  # tipforce.VERDICT_POSTURE: the grip of Table 3-1
 FIST_POSTURE = "fully_closed"    # the posture of the fist_tip_force_n objective
-MAX_SEED = 2**32 - 1             # the samplers' seeds are numpy's 32-bit seeds
 
 
 class ConfigError(ValueError):
