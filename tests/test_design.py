@@ -132,6 +132,10 @@ def test_identifications_of_the_study_design_are_the_shipped_bundles(tmp_path):
     assert not ids.per_bundle(replace(s, cooling=("heat_sink", "none", "none")))
     models = ids.identifications_for(s, tmp_path)
     assert [m.created for m in models] == [m.created for m in artifacts.load_bundle_identifications(FingerParams())]
+    # new wire counts on the plain 150 um finger: the explorer's model, the shipped 45-wire DIP artifact
+    other = ids.identifications_for(replace(s, wires=(13, 11, 48)), tmp_path)
+    dip45 = artifacts.load_bundle_identifications(FingerParams())[2]
+    assert [m.created for m in other] == [dip45.created] * 3 and other[0].plant["wires"] == ids.REFERENCE_WIRES
     assert not any(tmp_path.iterdir())   # nothing identified, nothing written
 
 

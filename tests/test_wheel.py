@@ -48,6 +48,7 @@ def test_wheel_install_runs_a_simulation(wheel_venv):
         "assert resources.model_path('testbed.xml').is_file()\n"
         "assert any(resources.models_dir().glob('*.xml'))\n"
         "assert (resources.tasks_dir() / 'postures.toml').is_file()\n"
+        "assert (resources.data_dir() / 'designs' / 'recommended.toml').is_file()\n"
         "import sma_mujoco.control.controller, sma_mujoco.tasks.finger_grip\n"
         "from sma_mujoco.cli import build_parser\n"
         "assert 'control-experiments' in build_parser().format_help()\n"

@@ -8,11 +8,13 @@ A value becomes a domain object here, once, at the edge (``--material`` →
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 
 from sma_mujoco.constants import DEFAULT_MATERIAL_NAME
 from sma_mujoco.control.kinds import MAX_SEED
+from sma_mujoco.finger.design import BUILTIN, DesignError, load_design, study_design
 from sma_mujoco.wire.materials import parse_material
 
 
@@ -102,6 +104,39 @@ def add_material_argument(parser: argparse.ArgumentParser, what: str = "every bu
     parser.add_argument("--material", type=material_arg, default=default, metavar="NAME|FILE.toml",
                         help=f"{what}: a preset (150um, 300um) or a TOML file of overrides (pydoc "
                              f"sma_mujoco.wire.materials)" + (f"; default {default}" if default else ""))
+
+
+def design_arg(text: str):
+    """argparse type of ``--design``: a built-in design (``study``, ``recommended``) or a design file,
+    parsed here into a :class:`~sma_mujoco.finger.design.Design` (errors name the file and the key)."""
+    try:
+        return load_design(text, where="")  # argparse names the flag
+    except DesignError as exc:
+        raise argparse.ArgumentTypeError(" ".join(str(exc).split())) from None
+
+
+def add_design_argument(parser: argparse.ArgumentParser, what: str = "the finger") -> None:
+    """``--design study|recommended|FILE.toml`` (default: the study's 15/18/45 finger) and
+    ``--material`` beside it (default: the design's wire; :func:`finger_design` resolves the two)."""
+    parser.add_argument("--design", type=design_arg, default="study", metavar="|".join(BUILTIN) + "|FILE.toml",
+                        help=f"{what}: the study's 15/18/45 finger (default), the recommended design, or a design "
+                             "file (pydoc sma_mujoco.finger.design; explore writes one per front member)")
+    add_material_argument(parser, "every bundle's wire (default: the design's, 150um for the study's finger); "
+                                  "with a design file only the wire it names", default=None)
+
+
+def finger_design(args: argparse.Namespace):
+    """The design a finger command runs: ``--design``, on ``--material``'s wire where one is given.
+
+    ``--material`` changes the wire of the study's finger (as it always has); a design file names its
+    own wire, so ``--material`` beside one is refused unless it is that wire (one line, exit 2)."""
+    design, material = args.design, getattr(args, "material", None)
+    if material is None or material == design.material:
+        return design
+    if design == study_design():
+        return dataclasses.replace(design, diameter_um=round(material.diameter_m * 1e6), material=material)
+    raise ValueError(f"--material {material.key} with --design {design.name}: the design names its own wire "
+                     f"({design.material.key}); set `material` in the design file instead")
 
 
 def seed_arg(text: str) -> int:

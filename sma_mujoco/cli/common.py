@@ -40,3 +40,20 @@ def bundle_identifications(params) -> list:
             else:
                 bar.advance(1, msg)
         return artifacts.load_bundle_identifications(params, artifacts.CACHE_DIR, make_missing=True, progress=said)
+
+
+def design_identifications(design) -> list:
+    """The controller models of a design's bundles for a command (``studies.identifications``): shipped,
+    or cached under ``runs/controllers/``, or identified there now with progress (once)."""
+    # heavy: scipy/numba (the identification), deferred so that --help is instant
+    from sma_mujoco.control import artifacts
+    from sma_mujoco.studies.identifications import identifications_for
+
+    return identifications_for(design, artifacts.CACHE_DIR, progress=say,
+                               identify_missing=lambda params, _dir: bundle_identifications(params))
+
+
+def design_record(design) -> dict:
+    """What a command's JSON says about the finger it ran: the design's name, variables, wire, fingerprint."""
+    return {"name": design.name, **design.to_json(), "controller": design.controller,
+            "material": design.material.key, "fingerprint": design.fingerprint}

@@ -4,33 +4,34 @@ from __future__ import annotations
 import argparse
 import sys
 
-from sma_mujoco.cli.args import add_material_argument
-from sma_mujoco.cli.common import bundle_identifications
+from sma_mujoco.cli.args import add_design_argument, finger_design
+from sma_mujoco.cli.common import design_identifications, design_record
 from sma_mujoco.io import check_output_file, write_json_atomic
 
 
 def add_cli(sub) -> None:
     p = sub.add_parser("limits", help="fastest formation and release the finger's wires physically allow",
-                       description="Measure, per bundle of the default finger, the fastest formation (bang-bang at "
+                       description="Measure, per bundle of the finger (--design; default the study's), the fastest formation (bang-bang at "
                                    "I_max from the settle state, cold and preheated) and the fastest release "
                                    "(natural cooling from the posture), and judge every grip cycle's reference "
                                    "against them.",
                        epilog="example: sma-finger limits --json runs/limits.json")
     p.add_argument("--json", metavar="PATH", help="write the limits as JSON (atomically)")
-    add_material_argument(p)
+    add_design_argument(p)
     p.set_defaults(func=cmd_limits)
 
 
 def cmd_limits(args: argparse.Namespace) -> int:
+    design = finger_design(args)
     # heavy: MuJoCo/numba, deferred so --help is instant
-    from sma_mujoco.finger import FingerParams
     from sma_mujoco.studies.limits import format_table, limits
 
     check_output_file(args.json, "--json")
-    params = FingerParams(material=args.material)
-    identifications = bundle_identifications(params)
-    result = limits(params=params, identifications=identifications,
+    identifications = design_identifications(design)
+    result = limits(params=design.finger_params(), identifications=identifications,
                     progress=lambda msg: print(msg, file=sys.stderr, flush=True))
+    result["design"] = design_record(design)
+    print(f"finger: {design.name} ({design.label()})")
     print(format_table(result))
     if args.json is not None:
         write_json_atomic(args.json, result)

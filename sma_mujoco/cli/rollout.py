@@ -7,8 +7,8 @@ import math
 from pathlib import Path
 
 from sma_mujoco import interrupts, progress
-from sma_mujoco.cli.args import add_material_argument, add_threads_arg, name_list, seed_arg
-from sma_mujoco.cli.common import bundle_identifications
+from sma_mujoco.cli.args import add_design_argument, add_threads_arg, finger_design, name_list, seed_arg
+from sma_mujoco.cli.common import design_identifications, design_record
 from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.finger import trajectories
 from sma_mujoco.io import check_output_dir, check_output_file, write_json_atomic
@@ -24,9 +24,9 @@ def add_cli(sub) -> None:
                                    "recording.  Ctrl-C keeps the finished grip cycles (table and --json).")
     p.add_argument("--posture", default="all", help=f"posture(s), comma-separated, or 'all' {list(trajectories.posture_names())}")
     p.add_argument("--pace", default="all", help=f"pace(s), comma-separated, or 'all' {list(trajectories.pace_names())}")
-    p.add_argument("--controller", default="apid", choices=KINDS,
-                   help="apid: corrected adaptive PID (default); apid-study: the study's literal a-PID rule; "
-                        "pid: fixed gains; ip: inverse-Preisach open loop")
+    p.add_argument("--controller", default=None, choices=KINDS,
+                   help="apid: corrected adaptive PID (the default, or the design's variant); apid-study: the "
+                        "study's literal a-PID rule; pid: fixed gains; ip: inverse-Preisach open loop")
     p.add_argument("--noise", type=float, default=0.0, metavar="STD",
                    help="strain sensor noise, standard deviation in %% strain (default 0: none)")
     p.add_argument("--init-noise-deg", type=float, default=0.0, metavar="DEG",
@@ -34,7 +34,7 @@ def add_cli(sub) -> None:
     p.add_argument("--seed", type=seed_arg, default=0,
                    help="seed of the sensor noise and the initial angles (default 0; no effect without "
                         "--noise or --init-noise-deg)")
-    add_material_argument(p)
+    add_design_argument(p)
     p.add_argument("--no-limits", action="store_true",
                    help="skip judging the cycles against the physical limits (saves ~20 s)")
     p.add_argument("--json", metavar="PATH", help="write the rollout table as JSON (atomically)")
@@ -49,9 +49,10 @@ def add_cli(sub) -> None:
 def cmd_rollout(args) -> int:
     postures = name_list(args.posture, trajectories.posture_names(), "posture", "--posture")
     paces = name_list(args.pace, trajectories.pace_names(), "pace", "--pace")
+    design = finger_design(args)
+    controller = args.controller or design.controller
     # heavy: MuJoCo/numba/scipy, deferred so --help is instant
     from sma_mujoco.control import controller as ctl
-    from sma_mujoco.finger import FingerParams
     from sma_mujoco.studies.rollout import case_paths, format_table, run_many
     from sma_mujoco.tasks.finger_grip import MAX_INIT_NOISE_DEG
 
@@ -68,18 +69,20 @@ def cmd_rollout(args) -> int:
     check_output_file(args.rrd, "--rrd")  # the recording (one case) or the name the others go beside
     for path in case_paths(args.rrd, cases):
         check_output_file(path, "--rrd")
-    params = FingerParams(material=args.material)
-    identifications = bundle_identifications(params)
     video = video_request(args, case_paths(args.video, cases))  # the GL backend is checked here
+    params = design.finger_params()
+    identifications = design_identifications(design)
     with progress.Progress(len(postures) * len(paces), "rollout", "grip cycles") as bar:
-        result = run_many(postures, paces, args.controller, seed=args.seed, params=params, rrd=args.rrd,
+        result = run_many(postures, paces, controller, seed=args.seed, params=params, rrd=args.rrd,
                           plots_dir=Path(args.plots) if args.plots is not None else None, progress=bar.say, bar=bar,
                           with_limits=not args.no_limits, options=options, identifications=identifications,
                           init_noise_deg=args.init_noise_deg, threads=args.threads, video=video)
     interrupted = result.pop("interrupted", False)
     unfinished = result.pop("unfinished", [])
     signum = result.pop("signal", 2)
+    result["design"] = design_record(design)
     if result["rollouts"]:
+        print(f"finger: {design.name} ({design.label()})")
         print(format_table(result))
     for row in result["rollouts"]:
         if row.get("over_safe_temp"):

@@ -1,11 +1,10 @@
 """``sma-finger sweep``: parse, check everything that can be refused before a file is made, run, print."""
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 from sma_mujoco import interrupts, progress
-from sma_mujoco.cli.args import add_material_argument, positive_int
+from sma_mujoco.cli.args import add_design_argument, finger_design, positive_int
 from sma_mujoco.io import check_output_dir
 from sma_mujoco.studies import parallel
 from sma_mujoco.studies.parallel import BACKENDS
@@ -26,7 +25,7 @@ def add_cli(sub) -> None:
     p.add_argument("--out", metavar="DIR", help="output directory (default: runs/sweeps/<config name>)")
     p.add_argument("--backend", choices=BACKENDS, default="local", help="local processes or Ray")
     p.add_argument("--address", metavar="ADDR", help="Ray cluster address (with --backend ray)")
-    add_material_argument(p, "the wire of the cases whose design sets no material")
+    add_design_argument(p, "the finger every case starts from (the config's design keys override it)")
     p.add_argument("--retry-errors", action="store_true", help="rerun the cases that ended in an error")
     p.add_argument("--yes", action="store_true",
                    help=f"start even if more than {CONFIRM_ABOVE_CASES} cases are to run (the sweep prints "
@@ -36,13 +35,13 @@ def add_cli(sub) -> None:
 
 def cmd_sweep(args) -> int:
     # heavy: pydantic (the config), MuJoCo/numba (the checks), deferred so --help is instant
-    from sma_mujoco.studies.sweep.cases import expand
+    from sma_mujoco.studies.sweep.cases import expand, with_design
     from sma_mujoco.studies.sweep.config import load_config
     from sma_mujoco.studies.sweep.run import check_cases, estimate_s, run_sweep
     from sma_mujoco.studies.sweep.store import finished_rows
 
     # everything that can be refused is refused before a file is made
-    config = dataclasses.replace(load_config(args.config), material=args.material)
+    config = with_design(load_config(args.config), finger_design(args))  # its wire: the cases' without one
     check_output_dir(args.out, "--out")  # an empty --out is an error, not the default
     out = Path(args.out) if args.out is not None else Path("runs") / "sweeps" / Path(args.config).stem
     check_output_dir(out, "--out")

@@ -5,7 +5,8 @@ import argparse
 import time
 
 from sma_mujoco import interrupts, progress
-from sma_mujoco.cli.args import add_material_argument, name_list
+from sma_mujoco.cli.args import add_design_argument, finger_design, name_list
+from sma_mujoco.cli.common import design_record
 from sma_mujoco.finger import trajectories
 from sma_mujoco.finger.constants import PHALANGES
 from sma_mujoco.io import check_output_file, write_json_atomic
@@ -23,27 +24,33 @@ def add_cli(subparsers) -> None:
                     "target (>= 10 N distal at <= 45 W), the previous best SMA finger and the human\n"
                     "maxima (docs/model.md §11.1, §11.2).",
         epilog="Configs: energy_efficient (15/18/45, the default finger), full_human_force_capped (the "
-               "sizing's\nwires for the Table 3-1 tip forces, at most 52 per module), plus each --wires.\n"
+               "sizing's\nwires for the Table 3-1 tip forces, at most 52 per module), plus each --wires; "
+               "with --design\nrecommended|FILE: that design, plus each --wires on it.\n"
                "Rig: the other two joints are clamped at the posture, only the tested bundle is driven\n"
                "(see `python -c 'import sma_mujoco.studies.tipforce as t; help(t)'`).\n\n"
                "examples:\n  sma-finger tipforce --json runs/tipforce.json\n"
-               "  sma-finger tipforce --wires 20,24,45 --postures cylindrical,fully_closed")
+               "  sma-finger tipforce --wires 20,24,45 --postures cylindrical,fully_closed\n"
+               "  sma-finger tipforce --design recommended --json runs/tipforce_recommended.json")
     p.add_argument("--json", metavar="PATH", help="write the results as JSON (atomically)")
     p.add_argument("--wires", metavar="MCP,PIP,DIP", action="append",
                    help="an extra config with these wire counts (<= 52 each); repeatable")
     p.add_argument("--postures", metavar="P[,P...]", default="all",
                    help=f"comma-separated postures or 'all' (default: all = {postures})")
-    add_material_argument(p)
+    add_design_argument(p)
     p.set_defaults(func=cmd_tipforce)
 
 
 def cmd_tipforce(args: argparse.Namespace) -> int:
+    design = finger_design(args)
     # heavy: MuJoCo/numba, deferred so --help is instant
-    from sma_mujoco.finger import FingerParams
-    from sma_mujoco.studies.tipforce import config_from_wires, default_configs, format_table, run_benchmark
+    from sma_mujoco.finger.design import study_design
+    from sma_mujoco.studies.tipforce import Config, config_from_wires, default_configs, format_table, run_benchmark
 
     check_output_file(args.json, "--json")
-    configs = default_configs()
+    params = design.finger_params()
+    # the study's finger (on any wire): its two configs, as always; another design: that design
+    configs = default_configs() if design.to_json() == study_design().to_json() else \
+        [Config(design.name, dict(params.wires))]
     for text in args.wires or []:
         cfg = config_from_wires(text)
         same = next((c for c in configs if c.wires == cfg.wires), None)
@@ -55,9 +62,10 @@ def cmd_tipforce(args: argparse.Namespace) -> int:
     interrupts.set_hint("nothing was written")
     t0 = time.perf_counter()
     with progress.Progress(n_runs, "tipforce", "load-cell runs") as bar:
-        result = run_benchmark(configs, postures=postures, progress=lambda m: bar.advance(1, m),
-                               base=FingerParams(material=args.material))
+        result = run_benchmark(configs, postures=postures, progress=lambda m: bar.advance(1, m), base=params)
+    result["design"] = design_record(design)
     wall = time.perf_counter() - t0
+    print(f"finger: {design.name} ({design.label()})")
     print(format_table(result))
     n = sum(len(c["results"]) for c in result["configs"])
     print(f"\n{n} load-cell runs in {wall:.1f} s wall")

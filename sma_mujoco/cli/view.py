@@ -7,6 +7,8 @@ import math
 import threading
 
 from sma_mujoco import progress
+from sma_mujoco.cli.args import add_design_argument, finger_design
+from sma_mujoco.cli.common import design_identifications
 from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.finger import trajectories
 
@@ -21,12 +23,16 @@ def add_cli(sub) -> None:
     p.add_argument("--posture", default="cylindrical", choices=list(trajectories.posture_names()),
                    help="the grip posture (default cylindrical)")
     p.add_argument("--pace", default="medium", choices=list(trajectories.pace_names()), help="the pace (default medium)")
-    p.add_argument("--controller", default="apid", choices=KINDS, help="the controller (default apid)")
+    p.add_argument("--controller", default=None, choices=KINDS,
+                   help="the controller (default apid, or the design's variant)")
+    add_design_argument(p)
     p.add_argument("--loop", action="store_true", help="repeat the cycle until the window is closed")
     p.set_defaults(func=cmd_view)
 
 
 def cmd_view(args: argparse.Namespace) -> int:
+    design = finger_design(args)
+    controller = args.controller or design.controller
     # heavy: MuJoCo/numba, deferred so --help is instant
     from sma_mujoco.studies import rollout
     from sma_mujoco.viz.view import Live, display_problem
@@ -35,13 +41,14 @@ def cmd_view(args: argparse.Namespace) -> int:
     problem = display_problem()
     if problem is not None:
         raise ValueError(f"{problem}: the viewer needs one; the same picture headless: sma-finger rollout "
-                         f"--posture {args.posture} --pace {args.pace} --controller {args.controller} "
+                         f"--posture {args.posture} --pace {args.pace} --controller {controller} "
                          f"--video grip.mp4")
     import mujoco.viewer  # (needs GLFW: loaded only here)
 
     from sma_mujoco.viz.render import Look
 
-    env, policy = rollout.load_episode(args.posture, args.pace, args.controller)
+    env, policy = rollout.load_episode(args.posture, args.pace, controller, params=design.finger_params(),
+                                       identifications=design_identifications(design))
     physics = env.physics
     model, data = physics.model.ptr, physics.data.ptr
     look = Look(model)
@@ -60,10 +67,10 @@ def cmd_view(args: argparse.Namespace) -> int:
                 progress.write(f"viewer closed at t = {data.time - start_s:.2f} s of cycle {cycles}")
                 break
             row = rollout.summarize(rollout.grip_trace(env, trace, start_s), env.task.cycle, args.posture, args.pace,
-                                    args.controller)
+                                    controller)
             form = row["formation_time_s"]
             lag = row["release_lag_s"]
-            print(f"cycle {cycles}: {args.posture} {args.pace} {args.controller}: formation "
+            print(f"cycle {cycles}: {design.name} {args.posture} {args.pace} {controller}: formation "
                   f"{'never' if not math.isfinite(form) else f'{form:.2f} s'}, release lag "
                   f"{'never' if not math.isfinite(lag) else f'{lag:.2f} s'}, hottest wire "
                   f"{row['max_wire_temp_c']:.0f} C, {live.syncs} viewer updates", flush=True)

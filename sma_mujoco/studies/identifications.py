@@ -12,10 +12,14 @@ Two kinds of artifact serve a design's bundles (``docs/model.md`` §7.6, §15.3)
   per-wire plant is the same for any N: identified at 8 and 45 wires the Everett tables
   agree to 4e-4 % strain, the local models' K and τ to 0.3 %, the heat-up fit to 0.1 %.
 
-:func:`identifications_for` picks for a design: its per-bundle artifacts where all three
-exist (shipped or cached), and where the design is the plain finger the per-bundle
-artifacts are identified on (66 mm, natural cooling) it identifies the missing ones;
-any other design (another length, a cooling assist) gets the explorer's models.
+:func:`identifications_for` picks for a design, in this order: its per-bundle artifacts
+where all three exist (shipped or cached: the study's finger); the explorer's model where
+that one is shipped (150 µm preset, 66 mm, natural cooling: the shipped 45-wire DIP
+artifact, for any wire counts — what the explorer measured such a design with, and no
+identification to wait for); per-bundle identifications made now for the plain finger
+the per-bundle artifacts are identified on (66 mm, natural cooling) on another wire (a
+lab's wire, 300 µm: as the commands always did); the explorer's models, identified now
+where missing, for any other design (another length, a cooling assist).
 """
 from __future__ import annotations
 
@@ -31,6 +35,7 @@ from sma_mujoco.constants import BUNDLE_LENGTH_M
 from sma_mujoco.control import artifacts
 from sma_mujoco.finger.constants import JOINTS
 from sma_mujoco.finger.design import Design, parse_cooling_label
+from sma_mujoco.resources import data_dir
 from sma_mujoco.wire.materials import FLEXINOL_150UM, WireMaterial
 
 REFERENCE_WIRES = 45     # the wire count the explorer identifies its bundle models at
@@ -172,11 +177,15 @@ def identifications_for(design: Design, models_dir: "str | Path", *, levels: int
     from sma_mujoco.control import identify
 
     params = design.finger_params()
-    if per_bundle(design) and (levels is None or levels == identify.DEFAULT_LEVELS):
+    levels = identify.DEFAULT_LEVELS if levels is None else levels
+    if per_bundle(design) and levels == identify.DEFAULT_LEVELS:
         missing = artifacts.missing_identifications(params, models_dir)
         if not missing:
             return artifacts.load_bundle_identifications(params, models_dir)
+        reference = model_path(models_dir, design.material, design.bundle_length_mm, "none", levels)
+        if reference.parent == data_dir() and reference.exists():   # the shipped one: no identification
+            return design_models(design, models_dir, levels, progress)
         if identify_missing is not None:
             return identify_missing(params, models_dir)
         return artifacts.load_bundle_identifications(params, models_dir, make_missing=True, progress=progress)
-    return design_models(design, models_dir, levels or identify.DEFAULT_LEVELS, progress)
+    return design_models(design, models_dir, levels, progress)
