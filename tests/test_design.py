@@ -176,3 +176,46 @@ def test_a_sweep_on_a_design_runs_its_cases_on_that_finger(tmp_path):
     assert sc.resolve(base).params == d.finger_params() and sc.resolve(base).kind == "pid"
     assert sc.resolve(pip20).params.wires == {"mcp": 13, "pip": 20, "dip": 48}   # the config's keys win
     assert base["id"] != plain[0]["id"]
+
+
+# ----------------------------------------------------------------------------- the recommended design's targets
+RECOMMENDED_TARGETS = {"formation_fast_s": 1.3, "hold_c": 100.0, "peak_w": 45.0, "fist_distal_n": 2.0}
+STUDY_SAFE_DISTAL_N = 7.02   # the study design's fatigue-safe distal force at the cylindrical grip (tipforce)
+
+
+def _recommended_cycles(cases):
+    from sma_mujoco.studies import identifications, rollout
+
+    d = fd.load_design("recommended")
+    done = rollout.run_episodes(cases, d.controller, params=d.finger_params(), threads=1,
+                                identifications=identifications.identifications_for(d, "runs/controllers"))
+    return [rollout.summarize(trace, cycle, p, s, d.controller) for (p, s), (trace, cycle) in zip(cases, done)]
+
+
+def test_the_recommended_design_forms_every_posture_fast_cool_and_within_the_budget():
+    from sma_mujoco.finger import trajectories
+
+    rows = _recommended_cycles([(p, "fast") for p in trajectories.posture_names()])
+    for r in rows:
+        assert r["formation_time_s"] <= RECOMMENDED_TARGETS["formation_fast_s"], r["posture"]
+        assert r["max_wire_temp_hold_c"] <= RECOMMENDED_TARGETS["hold_c"], r["posture"]
+        assert r["peak_power_w"] <= RECOMMENDED_TARGETS["peak_w"], r["posture"]
+    fist = next(r for r in rows if r["posture"] == "fully_closed")
+    assert fist["formation_time_s"] < 2.02 - 0.5 and fist["max_wire_temp_hold_c"] < 117 - 15   # the study: 2.02 s, 117 C
+
+
+def test_the_recommended_design_keeps_the_distal_force_and_presses_at_the_fist():
+    from sma_mujoco.studies import tipforce
+
+    params = fd.load_design("recommended").finger_params()
+    assert tipforce.measure(params, "cylindrical", "distal").force_safe_n >= STUDY_SAFE_DISTAL_N
+    assert tipforce.measure(params, "fully_closed", "distal").force_n >= RECOMMENDED_TARGETS["fist_distal_n"]
+
+
+@pytest.mark.slow
+def test_the_recommended_design_holds_every_grip_cycle_below_100_c():
+    from sma_mujoco.finger import trajectories
+
+    rows = _recommended_cycles([(p, s) for p in trajectories.posture_names() for s in trajectories.pace_names()])
+    assert len(rows) == 12 and all(math.isfinite(r["formation_time_s"]) for r in rows)
+    assert max(r["max_wire_temp_hold_c"] for r in rows) <= RECOMMENDED_TARGETS["hold_c"]
