@@ -1,10 +1,11 @@
 """Bundle sizing (docs/model.md §11.3) and the `sma-finger size` output."""
 import json
+import math
 
 import pytest
 
 from sma_mujoco import cli
-from sma_mujoco.finger import kinematics, sizing
+from sma_mujoco.finger import sizing
 
 
 @pytest.fixture(scope="module")
@@ -12,7 +13,7 @@ def result():
     return sizing.run_sizing()
 
 
-def test_json_structure_matches_issue(result):
+def test_size_json_has_the_contract_structure(result):
     assert list(result) == ["config", "kinematics", "requirements", "tip_force_sizing", "recommended",
                             "testbed_equivalent_load_n"]
     assert result["config"] == {"wires": {"mcp": 15, "pip": 18, "dip": 45},
@@ -77,14 +78,12 @@ def test_study_design_reported_beside_the_rule(result):
     assert share["dip"] > 2 * max(share["mcp"], share["pip"])
 
 
-def test_default_design_distal_tip_force_exceeds_10_n():
-    """docs/model.md §11.2: 45 DIP wires × 4 N / 1.3 × 2.3 mm / 19 mm ≈ 16.8 N ≥ 10 N."""
-    assert 45 * 4.0 / 1.3 * 0.0023 / 0.019 >= 10.0
-
-
 def test_kinematics_block(result):
     kin = result["kinematics"]
-    assert kin["deg_per_full_stroke"]["mcp"] == pytest.approx(kinematics.deg_per_stroke(3.6))
+    # 3.6 % of the 66 mm bundle at the 2.3 mm pulley (Table 7-2: 59°), times each joint's gear
+    stroke_deg = math.degrees(0.036 * 0.066 / 0.0023)
+    assert kin["deg_per_full_stroke"] == pytest.approx({"mcp": stroke_deg, "pip": 1.6 * stroke_deg,
+                                                        "dip": 1.3 * stroke_deg})
     assert kin["underactuation_deg"]["dip_from_pip_90"] == pytest.approx(8.97, abs=0.01)
     # MuJoCo's geometry (guides on the axes) induces nothing
     assert set(kin["underactuation_mujoco_deg"]) == set(kin["underactuation_deg"])

@@ -1,16 +1,16 @@
 """Design sweeps (sma_mujoco.studies.sweep): config validation, stable case ids, per-case
 errors, resuming an interrupted sweep, on-demand bundle identification, the CLI."""
 import csv
-import inspect
 import json
 import tomllib
+import warnings
 from pathlib import Path
 
 import pytest
 
 from sma_mujoco import cli
 from sma_mujoco.control import artifacts
-from sma_mujoco.studies import rollout, sweep
+from sma_mujoco.studies import sweep
 
 SHORT = """
 [sweep]
@@ -208,8 +208,6 @@ def test_a_disturbance_sets_ambient_and_air_speed_of_every_bundle():
         sweep.Disturbance(air_speed_m_s=-1.0)
 
 
-@pytest.mark.skipif("disturbance" not in inspect.signature(rollout.run_episode).parameters,
-                    reason="rollout.run_episode has no disturbance hook yet")
 def test_a_warm_ambient_heats_the_wires(tmp_path):
     text = SHORT.split("[[variant]]")[0].replace('["apid", "ip"]', '["ip"]') + \
         "[[variant]]\nname = 'still'\n[[variant]]\nname = 'hot'\ndisturbance = { ambient_c = 40.0 }\n"
@@ -230,3 +228,15 @@ def test_cli_sweep_writes_the_table_and_resumes(tmp_path, capsys):
     bad.write_text("[sweep]\npostures = 'all'\npaces = 'all'\n[base]\ndesign = { wire = 20 }\n")
     assert cli.main(["sweep", str(bad)]) == 2
     assert "unknown design key 'wire'" in capsys.readouterr().err
+
+
+def test_sweep_warnings_are_summarised_once_per_case():
+    from sma_mujoco.studies import sweep
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for _ in range(3):
+            warnings.warn("bundle 'mcp': 3 step(s) clamped", UserWarning)
+        warnings.warn("other", RuntimeWarning)
+    assert sweep.summarize_warnings(caught) == ("UserWarning: bundle 'mcp': 3 step(s) clamped (x3); "
+                                                "RuntimeWarning: other")
