@@ -208,8 +208,11 @@ def test_the_recommended_design_keeps_the_distal_force_and_presses_at_the_fist()
     from sma_mujoco.studies import tipforce
 
     params = fd.load_design("recommended").finger_params()
-    assert tipforce.measure(params, "cylindrical", "distal").force_safe_n >= STUDY_SAFE_DISTAL_N
-    assert tipforce.measure(params, "fully_closed", "distal").force_n >= RECOMMENDED_TARGETS["fist_distal_n"]
+    res = tipforce.run_benchmark([tipforce.Config("recommended", dict(params.wires))],
+                                 postures=["cylindrical", "fully_closed"], phalanges=["distal"], base=params)
+    distal = {r["posture"]: r for r in res["configs"][0]["results"]}
+    assert distal["cylindrical"]["force_safe_n"] >= STUDY_SAFE_DISTAL_N
+    assert distal["fully_closed"]["force_n"] >= RECOMMENDED_TARGETS["fist_distal_n"]
 
 
 @pytest.mark.slow

@@ -73,7 +73,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
                                 identifications=identifications, rrd_path=rrd)
         say(f"{design.name}: tip-force benchmark")
         configs = None if k == 0 else [tipforce.Config(design.name, dict(params.wires))]
-        tips = tipforce.run_benchmark(configs, progress=say, base=params)
+        tips = tipforce.run_benchmark(configs, progress=say, base=params, threads=args.threads)
         tips["design"] = design_record(design)
         write_json_atomic(sub / "tipforce.json", tips)
         fingers.append((design, result, tips))

@@ -5,7 +5,7 @@ import argparse
 import time
 
 from sma_mujoco import interrupts, progress
-from sma_mujoco.cli.args import add_design_argument, finger_design, name_list
+from sma_mujoco.cli.args import add_design_argument, add_threads_arg, finger_design, name_list
 from sma_mujoco.cli.common import design_record
 from sma_mujoco.finger import trajectories
 from sma_mujoco.finger.constants import PHALANGES
@@ -22,7 +22,7 @@ def add_cli(subparsers) -> None:
                     "normal force (and the force at the wire's long-life stress, 172 MPa), the bundle\n"
                     "power, the wire temperature and the time to 90 % of the force, beside the design\n"
                     "target (>= 10 N distal at <= 45 W), the previous best SMA finger and the human\n"
-                    "maxima (docs/model.md §11.1, §11.2).",
+                    "maxima (docs/model.md §11.1, §11.2).  Every run at once on the batch engine.",
         epilog="Configs: energy_efficient (15/18/45, the default finger), full_human_force_capped (the "
                "sizing's\nwires for the Table 3-1 tip forces, at most 52 per module), plus each --wires; "
                "with --design\nrecommended|FILE: that design, plus each --wires on it.\n"
@@ -37,6 +37,7 @@ def add_cli(subparsers) -> None:
     p.add_argument("--postures", metavar="P[,P...]", default="all",
                    help=f"comma-separated postures or 'all' (default: all = {postures})")
     add_design_argument(p)
+    add_threads_arg(p, "load-cell runs")
     p.set_defaults(func=cmd_tipforce)
 
 
@@ -62,7 +63,8 @@ def cmd_tipforce(args: argparse.Namespace) -> int:
     interrupts.set_hint("nothing was written")
     t0 = time.perf_counter()
     with progress.Progress(n_runs, "tipforce", "load-cell runs") as bar:
-        result = run_benchmark(configs, postures=postures, progress=lambda m: bar.advance(1, m), base=params)
+        result = run_benchmark(configs, postures=postures, progress=lambda m: bar.advance(1, m), base=params,
+                               threads=args.threads)
     result["design"] = design_record(design)
     wall = time.perf_counter() - t0
     print(f"finger: {design.name} ({design.label()})")
