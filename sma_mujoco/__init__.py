@@ -8,7 +8,8 @@ Data flow, one subpackage per stage (the model: ``docs/model.md``):
   -> viz (plots, rerun, headless frames and video, the live viewer).
 ``cli`` is the ``sma-finger`` command, ``io`` the atomic output files, ``constants`` the values
 every stage shares (the default wire, the palm's bundle length).  A wire is parsed once where it
-enters (``wire.materials.parse_material``) and travels as one ``WireMaterial``.
+enters (``wire.materials.parse_material``) and travels as one ``WireMaterial``; a finger design
+likewise (``finger.design.load_design``: ``study``, ``recommended`` or a design file) as one ``Design``.
 """
 import hashlib as _hashlib
 import os as _os
