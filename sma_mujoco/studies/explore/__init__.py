@@ -11,8 +11,8 @@ controller variant, cooling assist per bundle), measures each by running the mod
 reports the Pareto front against the study's 15/18/45 design (:mod:`.report`).
 ``docs/model.md`` §15 describes the method and its numbers.
 
-Modules: ``config`` (TOML schema, located errors), ``design`` (one design, how a
-trial draws it), ``evaluate`` (objectives, constraints, cached controller models),
+Modules: ``config`` (TOML schema, located errors), ``design`` (how a trial draws a
+design; the design itself is :mod:`sma_mujoco.finger.design`), ``evaluate`` (objectives, constraints, cached controller models),
 ``study`` (Optuna storage, sampler, resume, workers), ``report`` (front, files),
 ``run`` (the whole run); the sub-command is ``sma_mujoco.cli.explore``.
 """
