@@ -22,8 +22,10 @@ checked by ``tests/test_layers.py``; no import cycles):
 
 ``tasks`` (the dm_control grip tasks, ``sma_mujoco.tasks``) sits on ``finger`` and ``bundle``.
 A wire is parsed once where it enters (``wire.materials.parse_material``) and travels as one
-``WireMaterial``.  The packages export their API lazily, so that a light module (the posture
-names, the controller kinds) does not load MuJoCo: ``sma-finger --help`` stays instant.
+``WireMaterial``; a finger design likewise (``finger.design.load_design``: ``study``,
+``recommended`` or a design file) as one ``Design``.  The packages export their API lazily, so
+that a light module (the posture names, the controller kinds) does not load MuJoCo:
+``sma-finger --help`` stays instant.
 """
 import hashlib as _hashlib
 import os as _os
