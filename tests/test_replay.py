@@ -1,5 +1,6 @@
 """Rerun replay: a short open-loop run saved headless and read back with rerun's reader."""
 import os
+import sys
 
 import mujoco
 import numpy as np
@@ -130,7 +131,7 @@ def test_bundle_colours_are_not_static(recording):
 def test_spawn_without_display_says_so(monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    monkeypatch.setattr(replay.sys, "platform", "linux")
+    monkeypatch.setattr(sys, "platform", "linux")
     model = finger.build_model(finger.FingerParams(), scene=False, actuation="none")
     with pytest.raises(RuntimeError, match="display"):
         replay.Recorder(model, spawn=True)
