@@ -33,6 +33,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from sma_mujoco.calibrate.traces import Trace
+from sma_mujoco.constants import RIG_TIMESTEP_S
 from sma_mujoco.testbed.rig import SAMPLE_HZ, RigConfig, Testbed
 from sma_mujoco.wire.materials import PRESETS, WireMaterial, get_material
 
@@ -45,7 +46,7 @@ FD_STEP = 0.02
 #: Physics step of the fit's replays [s]: the rig's own 1 ms.  The rig's longest validated step,
 #: 2 ms, replays ≈ 1.7× faster but its strain differs from the 1 ms rig's by ≈ 0.017 % rms on step
 #: protocols, 3× the 0.005 % sensor noise, which biases the fitted constants (docs/model.md §16.2).
-FIT_TIMESTEP_S = 0.001
+FIT_TIMESTEP_S = RIG_TIMESTEP_S
 
 
 @dataclass(frozen=True)

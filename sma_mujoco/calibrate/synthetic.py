@@ -11,6 +11,7 @@ import numpy as np
 
 from sma_mujoco.calibrate.fit import Noise, simulate
 from sma_mujoco.calibrate.traces import Trace
+from sma_mujoco.constants import RIG_TIMESTEP_S
 from sma_mujoco.testbed.rig import SAMPLE_HZ, RigConfig
 from sma_mujoco.wire.materials import WireMaterial
 
@@ -36,7 +37,7 @@ def sine_protocol(mean_a: float, amplitude_a: float, period_s: float, duration_s
 
 
 def synthetic_trace(material: WireMaterial, rig: RigConfig, current_a: np.ndarray, *, noise: Noise = Noise(),
-                    seed: int = 0, channels=("temp_c", "voltage_v"), timestep_s: float = 0.001,
+                    seed: int = 0, channels=("temp_c", "voltage_v"), timestep_s: float = RIG_TIMESTEP_S,
                     path: str = "<synthetic>") -> Trace:
     """The rig's sensors under ``current_a`` (100 Hz samples) with ``material``, plus Gaussian noise
     (``noise``, seeded); ``channels``: the optional channels to record."""

@@ -15,13 +15,13 @@ from pathlib import Path
 from typing import Callable
 
 from sma_mujoco import finger
-from sma_mujoco.constants import BUNDLE_LENGTH_M
+from sma_mujoco.constants import BUNDLE_LENGTH_M, REST_STRESS_PA
 from sma_mujoco.control import identify
 from sma_mujoco.resources import data_dir
 from sma_mujoco.wire.materials import DEFAULT_MATERIAL, WireMaterial
 
 FINGER_BIAS_STIFFNESS_N_M_PER_WIRE = 100.0  # the palm modules' bias spring rate per wire at the bundle (docs/model.md §7.6)
-FINGER_REST_STRESS_PA = 70e6                # the bias preload per wire at rest (docs/model.md §4.5)
+FINGER_REST_STRESS_PA = REST_STRESS_PA      # the bias preload per wire at rest (docs/model.md §4.5)
 #: Where the commands (rollout, limits, demo) cache the identifications they make on demand.
 CACHE_DIR = Path("runs") / "controllers"
 

@@ -2,11 +2,11 @@
 kinematics and underactuation, inverse dynamics, bundle sizing, grip postures and trajectories.
 
 Modules: :mod:`.model` (``FingerParams``, building the MuJoCo model, ``Physics``),
-:mod:`.kinematics`, :mod:`.dynamics`, :mod:`.sizing`, :mod:`.trajectories`,
-:mod:`.constants`.  The package exposes the model's public API, so
+:mod:`.kinematics`, :mod:`.dynamics`, :mod:`.sizing`, :mod:`.trajectories`; the joint and
+phalanx names come from :mod:`sma_mujoco.constants`.  The package exposes the model's public API, so
 ``from sma_mujoco import finger; finger.FingerParams(...)`` works.
 """
-from sma_mujoco.finger.constants import JOINTS, PHALANGES
+from sma_mujoco.constants import JOINTS, PHALANGES
 from sma_mujoco.finger.model import (
                                      COOLING_KINDS,
                                      MAX_WIRES_PER_MODULE,

@@ -24,8 +24,7 @@ import numpy as np
 from dm_control import mujoco as dm_mujoco
 
 from sma_mujoco import resources
-from sma_mujoco.constants import BUNDLE_LENGTH_M
-from sma_mujoco.finger.constants import JOINTS, MAX_WIRES_PER_MODULE
+from sma_mujoco.constants import BUNDLE_LENGTH_M, JOINTS, MAX_WIRES_PER_MODULE, REST_STRESS_PA
 from sma_mujoco.wire.materials import DEFAULT_MATERIAL, WireMaterial
 
 TENDON_Y_M = {"mcp": -0.006, "pip": 0.0, "dip": 0.006}  # tendon planes (finger.xml)
@@ -135,7 +134,7 @@ class FingerParams:
     material: WireMaterial = DEFAULT_MATERIAL   # parsed where it enters (materials.parse_material)
     joint_damping_nms: object = 1e-4   # b of Eq. 8-4, N·m·s/rad (scalar or per joint)
     return_stiffness_nm: object = field(default_factory=lambda: {"mcp": 0.02, "pip": 0.01, "dip": 0.005})
-    rest_stress_pa: float = 70e6       # bias preload per wire (docs/model.md §1, §4)
+    rest_stress_pa: float = REST_STRESS_PA  # bias preload per wire (docs/model.md §4.5)
     bias_stiffness_n_m: float = 100.0  # per wire at the block [default, assumed]
     orientation: str = "palm_up"
     # cooling assist per bundle (docs/model.md §2.7): a kind name, a table

@@ -35,9 +35,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sma_mujoco.constants import FINGER_POWER_BUDGET_W, JOINTS, RIG_WIRES
 from sma_mujoco.finger import dynamics, kinematics, trajectories
 from sma_mujoco.finger import model as finger
-from sma_mujoco.finger.constants import JOINTS
 from sma_mujoco.io import write_json_atomic
 
 PHALANX = {"mcp": "proximal", "pip": "intermediate", "dip": "distal"}
@@ -50,11 +50,11 @@ LINK_M = dict(zip(JOINTS, kinematics.DH_A_M))
 class SizingRules:
     force_per_wire_n: float = 4.0      # docs/model.md §11.3 estimate (blocked force, 150 µm at 400 mA)
     power_per_wire_w: float = 0.5      # docs/model.md §11.3 (150 µm at 400 mA)
-    budget_w: float = 45.0             # per finger (docs/model.md §11.2, §11.3)
+    budget_w: float = FINGER_POWER_BUDGET_W  # per finger (docs/model.md §11.2, §11.3)
     max_wires_per_module: int = finger.MAX_WIRES_PER_MODULE
     max_strain_pct: float = 3.6        # usable bundle strain (docs/model.md §1)
     distal_tip_goal_n: float = 10.0    # design goal (docs/model.md §11.2)
-    testbed_wires: int = 8             # scaled test bed (study §8.3.2)
+    testbed_wires: int = RIG_WIRES     # scaled test bed (study §8.3.2)
     dt_s: float = 0.005                # trajectory sampling
 
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sma_mujoco import resources
-from sma_mujoco.finger.constants import JOINTS
+from sma_mujoco.constants import JOINTS
 
 
 @dataclass(frozen=True)

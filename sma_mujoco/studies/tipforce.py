@@ -62,8 +62,8 @@ import numpy as np
 
 from sma_mujoco import finger, resources
 from sma_mujoco.bundle.readout import BundleReadout, bundles
+from sma_mujoco.constants import JOINTS, PHALANGES
 from sma_mujoco.finger import trajectories
-from sma_mujoco.finger.constants import JOINTS, PHALANGES
 from sma_mujoco.io import write_json_atomic
 from sma_mujoco.sim.loop import Constant, Plant
 from sma_mujoco.sim.loop import run as sim_run
@@ -278,7 +278,7 @@ class Measurement:
         return self.trace.force_n[:, self.bundle] / self.wire_area_m2
 
     def row(self) -> dict:
-        """The issue's JSON row."""
+        """One row of ``tipforce.json`` (README, the tip-force outputs)."""
         t90 = self.time_to_90pct_s
         return {"posture": self.posture, "phalanx": self.phalanx, "force_n": self.force_n,
                 "force_safe_n": self.force_safe_n, "power_w": self.power_w, "wire_temp_c": self.wire_temp_c,
@@ -366,7 +366,7 @@ def run_benchmark(configs: Iterable | None = None, postures: Iterable[str] | Non
                   phalanges: Iterable[str] = PHALANGES,
                   progress: Callable[[str], None] | None = None,
                   base: finger.FingerParams | None = None) -> dict:
-    """Every config × posture × phalanx; returns the issue's JSON structure.
+    """Every config × posture × phalanx; returns what ``tipforce.json`` holds.
 
     ``configs``: :class:`Config` objects, ``{"name", "wires"}`` dicts or ``"a,b,c"``
     strings (default: :func:`default_configs`); ``postures`` default to all of

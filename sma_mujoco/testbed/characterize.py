@@ -5,8 +5,8 @@ the LVDT / load cell / thermocouple.  Every number is measured from a MuJoCo
 rollout of :class:`sma_mujoco.testbed.Testbed`; nothing is looked up.
 
 Calibration status (targets of docs/model.md §2/§4; see ``tests/test_calibration.py``
-for the named checks).  Residuals are reported by ``characterize --json`` and
-in the issue notes; the model-side reasons live in ``materials.py``.
+for the named checks).  Residuals are reported by ``characterize --json``; the
+recalibrated constants and why are docs/model.md §1.5.
 """
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 
+from sma_mujoco.constants import RIG_WIRES
 from sma_mujoco.testbed.rig import Record, TemperatureWatch, Testbed
 from sma_mujoco.wire import heat
 from sma_mujoco.wire.materials import DEFAULT_MATERIAL, FLEXINOL_150UM, FLEXINOL_300UM, WireMaterial
@@ -52,7 +53,7 @@ def rise_time_10_90(t: np.ndarray, strain: np.ndarray) -> float:
 
 
 # ----------------------------------------------------------------------------- protocols
-def steady_state_table(currents_ma: Iterable[float] = range(0, 401, 40), wires: int = 8) -> list[dict]:
+def steady_state_table(currents_ma: Iterable[float] = range(0, 401, 40), wires: int = RIG_WIRES) -> list[dict]:
     """MC5–MC7: strain, wire temperature and power per wire after 30 s heating from cold."""
     tb = Testbed(wires=wires)
     rows = []
@@ -63,7 +64,7 @@ def steady_state_table(currents_ma: Iterable[float] = range(0, 401, 40), wires: 
     return rows
 
 
-def hysteresis_sweep(step_ma: float = 20.0, hold_s: float = 20.0, wires: int = 8,
+def hysteresis_sweep(step_ma: float = 20.0, hold_s: float = 20.0, wires: int = RIG_WIRES,
                      max_ma: float = 400.0) -> dict:
     """MC6 quasi-static major loop: 0 → 400 → 0 mA in steps, steady state at each level."""
     tb = Testbed(wires=wires)
@@ -79,7 +80,7 @@ def hysteresis_sweep(step_ma: float = 20.0, hold_s: float = 20.0, wires: int = 8
     return {"heating": heating, "cooling": cooling}
 
 
-def minor_loops(wires: int = 8, hold_s: float = 20.0) -> list[list[list[float]]]:
+def minor_loops(wires: int = RIG_WIRES, hold_s: float = 20.0) -> list[list[list[float]]]:
     """Current→strain minor loops (for the plots): 0→α→β→α for a few (α, β)."""
     loops = []
     for a_ma, b_ma in ((300, 200), (320, 240), (360, 280)):
@@ -94,7 +95,7 @@ def minor_loops(wires: int = 8, hold_s: float = 20.0) -> list[list[list[float]]]
     return loops
 
 
-def blocked_force_per_wire(material: WireMaterial, wires: int = 8, hold_s: float = HOLD_S) -> float:
+def blocked_force_per_wire(material: WireMaterial, wires: int = RIG_WIRES, hold_s: float = HOLD_S) -> float:
     """MC1/MC2: carriage held by the load cell, max safe current, steady force per wire."""
     tb = Testbed(wires=wires, material=material, blocked=True)
     rec = _steady(tb, material.max_current_a, hold_s)
@@ -118,7 +119,7 @@ def rise_time_s(wires: int, current_a: float = 0.4, hold_s: float = 10.0) -> flo
     return rise_time_10_90(rec["t"], rec["strain"])
 
 
-def cooling_time_s(material: WireMaterial, wires: int = 8, heat_s: float = HOLD_S, max_cool_s: float = 120.0,
+def cooling_time_s(material: WireMaterial, wires: int = RIG_WIRES, heat_s: float = HOLD_S, max_cool_s: float = 120.0,
                    conductance_w_k: float = 0.0, air_speed_m_s: float = 0.0) -> float:
     """TC2: from the max-current steady state, current off → strain back to 10 % of its
     contracted value (delay included).  Cooling assist (docs/model.md §2.7), present while
@@ -135,7 +136,7 @@ def cooling_time_s(material: WireMaterial, wires: int = 8, heat_s: float = HOLD_
     return crossing_time(t, np.asarray(cool.strain), 0.1 * contracted, rising=False) - t_off
 
 
-def cycle_rate_hz(wires: int = 8, current_a: float = 0.4, conductance_w_k: float = 0.0,
+def cycle_rate_hz(wires: int = RIG_WIRES, current_a: float = 0.4, conductance_w_k: float = 0.0,
                   air_speed_m_s: float = 0.0) -> float:
     """On at 400 mA until 90 % of the final strain, then off until 10 %: 1/(on + off).
 
@@ -156,7 +157,7 @@ def cycle_rate_hz(wires: int = 8, current_a: float = 0.4, conductance_w_k: float
 
 def calibrate_heat_sink_w_k(target_s: float = heat.HEAT_SINK_TARGET_COOLING_S,
                             material: WireMaterial = DEFAULT_MATERIAL,
-                            wires: int = 8, tol_s: float = 1e-3, hi_w_k: float = 0.02) -> dict:
+                            wires: int = RIG_WIRES, tol_s: float = 1e-3, hi_w_k: float = 0.02) -> dict:
     """The per-wire heat-sink conductance for which :func:`cooling_time_s` equals ``target_s``.
 
     Bisection on the simulated TC2 protocol (the cooling time falls monotonically with the
@@ -183,7 +184,7 @@ def calibrate_heat_sink_w_k(target_s: float = heat.HEAT_SINK_TARGET_COOLING_S,
     return {"conductance_w_k": k, "cooling_time_s": t, "evaluations": evaluations}
 
 
-def holding_power_w(temp_c: float, conductance_w_k: float = 0.0, wires: int = 8, tol_k: float = 0.01) -> dict:
+def holding_power_w(temp_c: float, conductance_w_k: float = 0.0, wires: int = RIG_WIRES, tol_k: float = 0.01) -> dict:
     """Electrical power that holds the bundle at ``temp_c`` at steady state (30 s from cold).
 
     Bisection on the current over [0, I_max] (the steady temperature rises with the
@@ -225,7 +226,7 @@ def h_vs_dt(currents_ma: Iterable[float] = (80, 120, 160, 200, 240, 280, 320, 36
     return rows
 
 
-def strain_fraction_at_af(current_a: float, wires: int = 8) -> float:
+def strain_fraction_at_af(current_a: float, wires: int = RIG_WIRES) -> float:
     """Fraction of the final strain reached when the wire temperature crosses Af (heating from cold)."""
     tb = Testbed(wires=wires)
     rec = _steady(tb, current_a).arrays()
@@ -236,7 +237,7 @@ def strain_fraction_at_af(current_a: float, wires: int = 8) -> float:
     return float(np.interp(t_af, rec["t"], rec["strain"]) / rec["strain"][-1])
 
 
-def excess_heating(current_a: float, wires: int = 8) -> dict:
+def excess_heating(current_a: float, wires: int = RIG_WIRES) -> dict:
     """Eq. 5-15 at steady state on T_ss − T_Af: the power that only holds the wire above Af."""
     tb = Testbed(wires=wires)
     rec = _steady(tb, current_a)
@@ -299,7 +300,7 @@ def run_all(progress: Callable[[str], None] | None = None) -> dict:
     return out
 
 
-def heating_transients(currents_ma: Iterable[float] = range(200, 401, 40), wires: int = 8) -> dict:
+def heating_transients(currents_ma: Iterable[float] = range(200, 401, 40), wires: int = RIG_WIRES) -> dict:
     """TC1 (heating from cold) and TC2 (cooling from each level) time series, for plots."""
     tb = Testbed(wires=wires)
     series = {}

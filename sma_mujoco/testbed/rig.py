@@ -33,7 +33,7 @@ import numpy as np
 from sma_mujoco.bundle import callbacks
 from sma_mujoco.bundle.mjcf import add_bundle, compile_spec, set_environment
 from sma_mujoco.bundle.readout import BundleReadout
-from sma_mujoco.constants import BUNDLE_LENGTH_M
+from sma_mujoco.constants import AMBIENT_C, BUNDLE_LENGTH_M, REST_STRESS_PA, RIG_TIMESTEP_S, RIG_WIRES
 from sma_mujoco.resources import model_path
 from sma_mujoco.sim.loop import Constant, Plant, Profile
 from sma_mujoco.sim.loop import run as sim_run
@@ -41,7 +41,7 @@ from sma_mujoco.sim.trace import Trace
 from sma_mujoco.wire.materials import DEFAULT_MATERIAL, WireMaterial
 
 SAMPLE_HZ = 100.0
-DEFAULT_PRELOAD_N = 8 * 70e6 * np.pi * (150e-6) ** 2 / 4  # 9.90 N
+DEFAULT_PRELOAD_N = RIG_WIRES * REST_STRESS_PA * np.pi * DEFAULT_MATERIAL.diameter_m ** 2 / 4  # 9.90 N
 DEFAULT_SPRING_N_M = 600.0
 CARRIAGE_MASS_KG = 0.02
 STILL_LOAD_KG = 1e-4
@@ -49,15 +49,15 @@ STILL_LOAD_KG = 1e-4
 
 @dataclass(frozen=True)
 class RigConfig:
-    wires: int = 8
+    wires: int = RIG_WIRES
     material: WireMaterial = DEFAULT_MATERIAL
     bundle_length_m: float = BUNDLE_LENGTH_M
     bias_preload_n: float = DEFAULT_PRELOAD_N
     bias_stiffness_n_m: float = DEFAULT_SPRING_N_M
     load_kg: float = 0.0
     blocked: bool = False
-    timestep_s: float = 0.001
-    temp_amb_c: float = 21.0
+    timestep_s: float = RIG_TIMESTEP_S
+    temp_amb_c: float = AMBIENT_C
     air_speed_m_s: float = 0.0
     conductance_w_k: float = 0.0
     analytical_h: bool = False

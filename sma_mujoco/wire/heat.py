@@ -25,7 +25,7 @@ import math
 import numpy as np
 from numba import njit
 
-from sma_mujoco.constants import BUNDLE_LENGTH_M
+from sma_mujoco.constants import AMBIENT_C, BUNDLE_LENGTH_M, HEAT_SINK_ALUMINIUM_W_K
 
 GRAVITY_M_S2 = 9.81
 KELVIN = 273.15
@@ -100,7 +100,7 @@ def h_total(delta_t_k: float, temp_amb_c: float, diameter_m: float, length_m: fl
     return (h_nat**3 + h_f**3) ** (1.0 / 3.0)
 
 
-def h_curves(material, length_m: float, delta_t_k: np.ndarray, temp_amb_c: float = 21.0):
+def h_curves(material, length_m: float, delta_t_k: np.ndarray, temp_amb_c: float = AMBIENT_C):
     """Experimental and analytical h over a ΔT grid, side by side (for reports)."""
     d = material.diameter_m
     exp_ = np.array([h_experimental(x, temp_amb_c, d, length_m, material.h_offset_w_m2k, material.h_rise_k)
@@ -110,7 +110,7 @@ def h_curves(material, length_m: float, delta_t_k: np.ndarray, temp_amb_c: float
 
 
 def steady_state_temperature_c(material, current_a: float, length_m: float = BUNDLE_LENGTH_M,
-                               temp_amb_c: float = 21.0, austenite_fraction: float = 1.0,
+                               temp_amb_c: float = AMBIENT_C, austenite_fraction: float = 1.0,
                                air_speed_m_s: float = 0.0, analytical: bool = False) -> float:
     """Solve Newton cooling ``I²R = h(ΔT)·A·ΔT`` (Eq. 5-2) for the wire temperature."""
     from scipy.optimize import brentq
@@ -134,51 +134,12 @@ def h_from_steady_state(power_w: float, surface_m2: float, temp_ss_c: float, tem
 
 
 # ----------------------------------------------------------------------------- cooling assist
-# docs/model.md §2.7.  Two ways to release a bundle faster than natural convection:
-#
-# * a passive heat sink, modelled as a conductance k_c per wire to ambient (the k_c term
-#   of Eq. 5-1).  Calibrated, not assumed: HEAT_SINK_ALUMINIUM_W_K is the k_c for which
-#   the test bed's natural-cooling protocol (characterize.cooling_time_s: 8 × 150 µm,
-#   400 mA steady state, current off, strain back to 10 % of its contracted value) takes
-#   the study's 1.9 s with an aluminium sink (3.4 s without; the model gives 3.78 s
-#   without).  Found once by characterize.calibrate_heat_sink_w_k (bisection on the
-#   simulated protocol, the sink attached while heating and cooling alike, 13 runs); the
-#   model gives 1.899 s with it (tests/test_calibration.py::test_heat_sink_cooling_time).
-#   With it the bundle reaches 92 °C instead of 130 °C at 400 mA and contracts 3.32 %
-#   instead of 3.56 %; holding 92 °C costs 4.05 W instead of 2.53 W (+1.52 W = 8·k_c·ΔT,
-#   measured by characterize.holding_power_w).
-#   The physical object is the study's aluminium sink of m·c_p = 18.3 J/K.  A pure
-#   conductance to ambient treats that sink as a reservoir held at T∞.  Within the
-#   protocol that holds: the 8-wire bundle puts ≈ 1.5 W into it while at 400 mA (+2.5 K in
-#   30 s) and ≈ 1.8 J per release (+0.1 K).  It neglects the sink's own warming over long
-#   holds or fast cycling (its time constant is m·c_p over its conductance to air, which
-#   the study does not give: minutes for a sink of this size), the contact resistance and
-#   its spread along the wire, and the use of the thermal mass by a sink attached only for
-#   the release (that variant needs 4.2 mW/K per wire for the same 1.9 s).  No
-#   brass/copper variants: the study gives them as heat capacities (13 / 12.4 J/K), which a
-#   pure conductance does not contain, so no scaling of k_c from them is justified.
-HEAT_SINK_ALUMINIUM_W_K = 2.666e-3
+# docs/model.md §2.7: the heat sink is the k_c term of Eq. 5-1, a conductance per wire to ambient
+# (HEAT_SINK_ALUMINIUM_W_K, sma_mujoco.constants: calibrated on the rig's natural-cooling
+# protocol to the study's 1.9 s); forced air is h_forced, its electrical cost the fan model below
+# (a power law through three datasheet points of one 40 mm 5 V fan family, free-delivery flow).
 HEAT_SINK_TARGET_COOLING_S = 1.9   # the study's measurement with the aluminium sink
 
-# * forced air from a small DC axial fan blowing across the bundle (the Churchill–Bernstein
-#   term of h_forced).  Fan model: the 40 × 40 mm, 5 V DC brushless axial fans of Delta
-#   Electronics' AFB0405 family, three datasheet points (input power at rated voltage,
-#   maximum air flow at zero static pressure):
-#     AFB0405LA-A     0.15 W, 4000 rpm, 0.124 m³/min   (Delta spec sheet, via Digi-Key)
-#     AFB0405MA-AFGE  0.25 W, 5000 rpm, 0.161 m³/min   (Delta spec sheet, rev. 01, 2019)
-#     AFB0405VHA-AW3M 0.55 W, 8000 rpm, 0.262 m³/min   (Delta spec sheet published by Prusa
-#                     Research: github.com/prusa3d/Original-Prusa-MINI, DOCUMENTATION/
-#                     ELECTRONICS/mini-extruder-fan-DS.pdf)
-#   The air speed over the bundle is the flow over the fan's bore (38 mm assumed for the
-#   40 mm frame, hub neglected): the mean outlet speed at free delivery.  A least-squares
-#   power law through the three points, P = a·Q^n, gives n ≈ 1.7 (not the affinity laws'
-#   3: the smaller fans' motors and electronics are less efficient), so the fan power for
-#   an air speed U is that fit at Q = U·A_bore.  Speeds above the largest member's
-#   (≈ 3.85 m/s) are rejected; below the smallest's (≈ 1.8 m/s) the fit is extrapolated.
-#   Assumptions, stated: free-delivery flow is an upper bound (a palm duct adds
-#   back-pressure, less flow for the same power); the bundle lies in the outlet jet; one
-#   fan per cooled bundle, running whenever the finger is powered (its power counts in
-#   the 45 W budget at all times).
 FAN_MODEL = "Delta AFB0405 family, 40 x 40 mm 5 V DC axial fans"
 FAN_DATASHEET_POINTS = (   # (model, input power [W], free-delivery air flow [m³/min])
     ("AFB0405LA-A", 0.15, 0.124),

@@ -58,11 +58,12 @@ from typing import Annotated, Literal, Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr, ValidationError
 
+from sma_mujoco.constants import (BUNDLE_LENGTH_M, FINGER_POWER_BUDGET_W, HEAT_SINK_ALUMINIUM_W_K, JOINTS,
+                                  MAX_WIRES_PER_MODULE)
 from sma_mujoco.control.kinds import KINDS
-from sma_mujoco.finger.constants import JOINTS, MAX_WIRES_PER_MODULE
 from sma_mujoco.wire.materials import FLEXINOL_150UM, FLEXINOL_300UM, WireMaterial
 
-PALM_MAX_BUNDLE_LENGTH_MM = 66.0  # the longest bundle that fits the palm (the study; docs/model.md §1.1)
+PALM_MAX_BUNDLE_LENGTH_MM = BUNDLE_LENGTH_M * 1e3  # the longest bundle that fits the palm (docs/model.md §1.1)
 MAX_PULLEY_RADIUS_MM = 6.0       # FingerParams: the tendon guides sit 6 mm from each joint
 DIAMETERS_UM = (150, 300)
 PRESET_OF_DIAMETER_UM = {150: FLEXINOL_150UM, 300: FLEXINOL_300UM}  # the wire of each diameter choice
@@ -78,8 +79,8 @@ DEFAULT_OBJECTIVES = ("tip_force_safe_n", "power_w", "formation_fast_s", "releas
 SAMPLERS = ("tpe", "nsga2")
 VERDICT_POSTURE = "cylindrical"  # tipforce.VERDICT_POSTURE: the grip of Table 3-1
 STUDY_DESIGN = {"wires": (15, 18, 45), "gears": (1.0, 1.6, 1.3), "pulley_radius_mm": 2.3,
-                "bundle_length_mm": 66.0, "diameter_um": 150, "cooling": ("none", "none", "none")}
-HEAT_SINK_DEFAULT_W_K = 2.666e-3  # heat.HEAT_SINK_ALUMINIUM_W_K (checked in tests)
+                "bundle_length_mm": PALM_MAX_BUNDLE_LENGTH_MM, "diameter_um": 150, "cooling": ("none", "none", "none")}
+HEAT_SINK_DEFAULT_W_K = HEAT_SINK_ALUMINIUM_W_K
 MAX_SEED = 2**32 - 1             # the samplers' seeds are numpy's 32-bit seeds
 
 
@@ -182,7 +183,7 @@ class _EvaluationTable(BaseModel):
 
 class _ConstraintsTable(BaseModel):
     model_config = _STRICT
-    power_budget_w: Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)] = 45.0
+    power_budget_w: Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)] = FINGER_POWER_BUDGET_W
 
 
 class _Config(BaseModel):
