@@ -40,7 +40,7 @@ def test_every_command_has_a_description_a_handler_and_help(capsys):
 
 @pytest.mark.slow
 def test_characterize_json_keys(tmp_path):
-    """The full characterisation writes the issue's JSON keys (values are floats)."""
+    """The full characterisation writes every protocol's key (values are floats)."""
     path = tmp_path / "c.json"
     rc = subprocess.run([sys.executable, "-m", "sma_mujoco.cli", "characterize", "--json", str(path)],
                         capture_output=True, text=True, timeout=900)

@@ -45,7 +45,7 @@ def test_same_seed_same_result():
 
 
 @pytest.mark.slow
-def test_json_has_the_issue_keys():
+def test_json_has_the_documented_keys():
     r = ex.run_experiments(duration_scale=0.1)
     idn = r["identification"]
     assert idn["levels"] >= 2 and len(idn["ip_open_loop_ss_error_pct"]) == len(ex.IP_VALIDATION_LEVELS_PCT)

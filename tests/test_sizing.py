@@ -11,7 +11,7 @@ def result():
     return sizing.run_sizing()
 
 
-def test_json_structure_matches_issue(result):
+def test_json_structure_is_the_documented_one(result):
     assert list(result) == ["config", "kinematics", "requirements", "tip_force_sizing", "recommended",
                             "testbed_equivalent_load_n"]
     assert result["config"] == {"wires": {"mcp": 15, "pip": 18, "dip": 45},

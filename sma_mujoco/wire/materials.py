@@ -101,20 +101,10 @@ class WireMaterial:
     h_offset_w_m2k: float = 36.0
     h_rise_k: float = 10.0
 
-    #: Highest wire temperature we call safe [°C]; above it a run warns.  Our choice,
-    #: stated as such: the Flexinol technical data (Dynalloy, F1140) give a maximum
-    #: *current* per diameter and the transformation temperatures, but no maximum
-    #: continuous temperature.  We take 150 °C because (i) the NiTi literature treats
-    #: the material as characterised only below its martensite-death temperature
-    #: M_d, and tensile tests above M_d (> 150 °C, SMST 2022) show the transformation
-    #: plateau shrinking and vanishing — our constants (docs/model.md §1) do not hold there;
-    #: (ii) it is the LT alloy's Af (78 °C) plus ≈ 70 K, well short of the
-    #: shape-setting (annealing) temperatures of NiTi (several hundred °C) at which
-    #: the trained memory is lost; (iii) the study's own operating point, a 150 µm
-    #: wire at its 400 mA in still air (≈ 127 °C, docs/model.md §2), stays below it.  It is a
-    #: property of the alloy (the same for both diameters) and a class constant, not
-    #: a field: the fields are the plant that identified controller models are
-    #: fingerprinted against (``control.identify.plant_fingerprint``).
+    #: Highest wire temperature we call safe [°C]; above it a run warns.  Our choice, below
+    #: the martensite-death temperature M_d where these constants stop holding (docs/model.md §1.6).
+    #: A class constant, not a field: the fields are what controller models are fingerprinted
+    #: against (``control.identify.plant_fingerprint``).
     safe_temp_c: ClassVar[float] = 150.0
 
     def __post_init__(self) -> None:
