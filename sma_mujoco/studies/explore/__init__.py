@@ -3,7 +3,7 @@
 ``sma-finger explore CONFIG.toml`` asks the sizing question the other way round:
 *which actuation design gives the most fatigue-safe grip force and the fastest grip
 and release within the power and palm-space budget?*  An Optuna study
-(:mod:`.study`: MOTPE by default, trials in an SQLite or any SQLAlchemy database,
+(:mod:`.study`, :mod:`.storage`, :mod:`.sampler`, :mod:`.workers`: MOTPE by default, trials in an SQLite or any SQLAlchemy database,
 resumable, parallel workers, Ray) draws designs from a design space (:mod:`.config`:
 wires per bundle, gear ratios, pulley radius, bundle length, wire diameter,
 controller variant, cooling assist per bundle), measures each by running the model
@@ -13,7 +13,9 @@ reports the Pareto front against the study's 15/18/45 design (:mod:`.report`).
 
 Modules: ``config`` (TOML schema, located errors), ``design`` (one design, how a
 trial draws it), ``evaluate`` (objectives, constraints, cached controller models),
-``study`` (Optuna storage, sampler, resume, workers), ``report`` (front, files),
+``study`` (creating and resuming the Optuna study) with ``storage`` (the database, lost
+trials), ``sampler`` (MOTPE / NSGA-II, per-trial seeds) and ``workers`` (the objective, worker
+processes, Ray), ``report`` (front, files),
 ``run`` (the whole run), ``cli`` (the sub-command).
 """
 from __future__ import annotations
