@@ -4,7 +4,8 @@
 Steps the characterisation test bed (8 × 150 µm, 1 ms) with the SMA bundle
 actuator and the same model with a plain motor actuator on the same tendon,
 alternating repeats, and prints the medians and their ratio.  No figure here is
-compared against a fixed time: only the ratio within this run matters.
+compared against a fixed time: only the ratio within this run matters.  ``--json`` also
+keeps every repeat's time and the wire temperature the SMA runs reached (the actuator heated).
 
     python scripts/bench_actuator.py [--steps 20000] [--repeats 7] [--json PATH]
 """
@@ -18,6 +19,8 @@ import time
 import mujoco
 
 from sma_mujoco.bundle import callbacks
+from sma_mujoco.bundle.readout import BundleReadout
+from sma_mujoco.constants import RIG_WIRES
 from sma_mujoco.testbed import build
 
 
@@ -33,7 +36,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=20000, help="physics steps per repeat")
     ap.add_argument("--repeats", type=int, default=7)
-    ap.add_argument("--wires", type=int, default=8)
+    ap.add_argument("--wires", type=int, default=RIG_WIRES)
     ap.add_argument("--json", help="also write the figures as JSON")
     args = ap.parse_args(argv)
 
@@ -49,6 +52,8 @@ def main(argv=None) -> int:
         motor.append(time_steps(motor_model, motor_data, -20.0, args.steps))
     result = {"sma_step_us": statistics.median(sma), "motor_step_us": statistics.median(motor)}
     result["ratio"] = result["sma_step_us"] / result["motor_step_us"]
+    result.update(steps=args.steps, repeats=args.repeats, wires=args.wires, sma_repeats_us=sma, motor_repeats_us=motor,
+                  sma_wire_temp_c=float(BundleReadout(sma_model).temperature_c(sma_data).max()))
     print(f"test bed, {args.wires} x 150 um, {args.steps} steps x {args.repeats} repeats (median)")
     print(f"  motor actuator : {result['motor_step_us']:8.3f} us/step")
     print(f"  SMA actuator   : {result['sma_step_us']:8.3f} us/step")

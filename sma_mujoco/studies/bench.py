@@ -10,7 +10,8 @@ cylindrical, fast, 0.5 ms step):
   (three SMA bundles, three identified controllers, references, the task's action
   check, recording: the simulation loop :func:`sma_mujoco.sim.run`) per physics step,
   loop only (model building excluded);
-* ``overhead_ratio`` = sma / bare and the real-time factor of the full loop;
+* ``overhead_ratio`` = sma / bare (the median of the per-repeat ratios; the repeats'
+  times in ``per_repeat``) and the real-time factor of the full loop;
 * ``preisach_forward_us`` / ``preisach_inverse_us`` — one operator call each
   (commit + output; inverse from a memory with a few extrema), amortised over
   many calls in a compiled loop;
@@ -279,6 +280,7 @@ def run_bench(posture: str = "cylindrical", pace: str = "fast", repeats: int = 7
     sma_us = statistics.median(sma)
     out = {"model": {"posture": posture, "pace": pace, "timestep_s": float(bare.model.opt.timestep), "sim_s": sim_s,
                      "repeats": repeats},
+           "per_repeat": {"sma_step_us": sma, "bare_step_us": bare_us},
            "bare_step_us": statistics.median(bare_us), "sma_step_us": sma_us,
            "overhead_ratio": statistics.median(ratios),
            "realtime_factor": bare.model.opt.timestep * 1e6 / sma_us,
