@@ -149,7 +149,9 @@ def test_example_config_and_defaults_hold_the_study_design():
 def test_cooling_labels_round_trip():
     from sma_mujoco.wire import heat
 
-    assert config.HEAT_SINK_DEFAULT_W_K == heat.HEAT_SINK_ALUMINIUM_W_K
+    # the plain label is the calibrated aluminium sink, and that sink is labelled plainly
+    assert config.parse_cooling_label("heat_sink").conductance_w_k == heat.HEAT_SINK_ALUMINIUM_W_K
+    assert config.cooling_label("heat_sink", 0.0, heat.HEAT_SINK_ALUMINIUM_W_K) == "heat_sink"
     for c in ("none", "heat_sink", "heat_sink@0.004W/K", "forced_air@0.3m/s"):
         bc = config.parse_cooling_label(c)
         assert config.cooling_label(bc.kind, bc.air_speed_m_s, bc.conductance_w_k) == c
