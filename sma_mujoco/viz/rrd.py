@@ -38,7 +38,7 @@ def _chunks(path: "str | Path") -> list:
     1. rerun's footer and manifest must be there (``RrdReader.store()``, whose CRC rerun checks):
        a file cut short, or with bytes after the footer, has none;
     2. the bytes before the :data:`INTEGRITY` property must hash to the digest it holds
-       (:meth:`sma_mujoco.viz.recorder.Recorder.close` writes it): a flipped byte in the data, which rerun's format does
+       (``Recorder.close`` writes it): a flipped byte in the data, which rerun's format does
        not checksum, is refused before rerun decodes it;
     3. the whole stream is decoded, and its chunks must be the manifest's.
 

@@ -3,8 +3,8 @@
 ``sma-finger explore CONFIG.toml`` asks the sizing question the other way round:
 *which actuation design gives the most fatigue-safe grip force and the fastest grip
 and release within the power and palm-space budget?*  An Optuna study
-(:mod:`.study`, :mod:`.storage`, :mod:`.sampler`, :mod:`.workers`: MOTPE by default, trials in an SQLite or any SQLAlchemy database,
-resumable, parallel workers, Ray) draws designs from a design space (:mod:`.config`:
+(:mod:`.study`, :mod:`.storage`, :mod:`.sampler`, :mod:`.workers`: MOTPE by default,
+trials in an SQLite or any SQLAlchemy database, resumable, parallel workers, Ray) draws designs from a design space (:mod:`.config`:
 wires per bundle, gear ratios, pulley radius, bundle length, wire diameter,
 controller variant, cooling assist per bundle), measures each by running the model
 (:mod:`.evaluate`: the tip-force benchmark and the closed-loop grip cycles), and
