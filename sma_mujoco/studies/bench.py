@@ -97,10 +97,18 @@ class _BareReplay:
         return (time.perf_counter() - t0) / self.control.shape[1] * 1e6
 
 
-def closed_loop_step_us(posture: str, pace: str, identifications) -> tuple[float, float, float]:
-    """Loop time per physics step of one run_episode, and the simulated duration."""
+def _substeps(timestep_s: float) -> int:
+    """Physics steps per control step of the grip task on a model stepping ``timestep_s``."""
+    from sma_mujoco.tasks import finger_grip
+
+    return int(round(finger_grip.CONTROL_TIMESTEP_S / timestep_s))
+
+
+def closed_loop_step_us(posture: str, pace: str, identifications, timestep_s: float) -> tuple[float, float, float]:
+    """Loop time per physics step of one run_episode (the finger stepping ``timestep_s``), and the
+    simulated duration."""
     trace, cycle = rollout.run_episode(posture, pace, "apid", identifications=identifications, release_tail_s=0.0)
-    n_sub = int(round(0.01 / 0.0005))
+    n_sub = _substeps(timestep_s)
     return trace.loop_wall_s / (len(trace.t) * n_sub) * 1e6, float(cycle.duration_s), n_sub
 
 
@@ -203,14 +211,12 @@ class _BareBatch:
         return (time.perf_counter() - t0) / (self.nstep * self.batch.nsim) * 1e6
 
 
-def _closed_batch_us(posture: str, pace: str, identifications, nsim: int, threads: int):
+def _closed_batch_us(posture: str, pace: str, identifications, nsim: int, threads: int, timestep_s: float):
     """Loop time per physics step of one finger, ``nsim`` copies of the cycle on the batch engine; the traces."""
-    from sma_mujoco.tasks import finger_grip
-
     done = rollout.run_episodes([(posture, pace)] * nsim, identifications=identifications, threads=threads,
                                 release_tail_s=0.0)
     traces = [t for t, _cycle in done]
-    n_sub = int(round(finger_grip.CONTROL_TIMESTEP_S / 0.0005))
+    n_sub = _substeps(timestep_s)
     wall = max(t.loop_wall_s for t in traces)
     return wall / (len(traces[0].t) * n_sub * nsim) * 1e6, traces
 
@@ -219,15 +225,16 @@ def fingers_figures(nsims, threads: int, posture: str, pace: str, repeats: int, 
                     identifications, say=lambda _m: None) -> dict:
     """The batch engine against bare MuJoCo, per batch size (module docstring)."""
     ratios, sma_us, bare_us = [], [], []
+    dt = float(bare.model.opt.timestep)
     single, _ = rollout.run_episode(posture, pace, "apid", identifications=identifications, release_tail_s=0.0)
     identical = True
     for nsim in nsims:
         say(f"fingers: {nsim} at once on {threads} thread(s)")
         bb = _BareBatch(bare, nsim, threads)
-        _closed_batch_us(posture, pace, identifications, nsim, threads)  # warm-up
+        _closed_batch_us(posture, pace, identifications, nsim, threads, dt)  # warm-up
         r, s_us, b_us = [], [], []
         for _ in range(repeats):
-            cl, traces = _closed_batch_us(posture, pace, identifications, nsim, threads)
+            cl, traces = _closed_batch_us(posture, pace, identifications, nsim, threads, dt)
             bu = bb.step_us()
             r.append(cl / bu)
             s_us.append(cl)
@@ -238,7 +245,8 @@ def fingers_figures(nsims, threads: int, posture: str, pace: str, repeats: int, 
         bare_us.append(statistics.median(b_us))
     big = max(nsims)
     say(f"fingers: {big} at once on 1 thread (thread speedup)")
-    one = statistics.median(_closed_batch_us(posture, pace, identifications, big, 1)[0] for _ in range(max(1, repeats // 2)))
+    one = statistics.median(_closed_batch_us(posture, pace, identifications, big, 1, dt)[0]
+                            for _ in range(max(1, repeats // 2)))
     return {"nsim": list(nsims), "overhead_ratio": ratios, "sma_step_us": sma_us, "bare_step_us": bare_us,
             "threads": threads, "thread_speedup": one / sma_us[nsims.index(big)],
             "identical_to_loop": bool(identical)}
@@ -266,11 +274,12 @@ def run_bench(posture: str = "cylindrical", pace: str = "fast", repeats: int = 7
     identifications = artifacts.load_bundle_identifications(params)
     say("recording the closed loop's bundle tensions for the bare replay")
     bare = _BareReplay(posture, pace, identifications, params)
-    closed_loop_step_us(posture, pace, identifications)  # warm-up
+    dt = float(bare.model.opt.timestep)  # the finger's physics step (models/finger.xml)
+    closed_loop_step_us(posture, pace, identifications, dt)  # warm-up
     sma, bare_us, ratios = [], [], []
     for k in range(repeats):
         say(f"repeat {k + 1}/{repeats}: closed loop, then bare replay")
-        s_us, sim_s, _ = closed_loop_step_us(posture, pace, identifications)
+        s_us, sim_s, _ = closed_loop_step_us(posture, pace, identifications, dt)
         b_us = bare.step_us()
         sma.append(s_us)
         bare_us.append(b_us)
