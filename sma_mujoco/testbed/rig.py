@@ -33,18 +33,15 @@ import numpy as np
 from sma_mujoco.bundle import callbacks
 from sma_mujoco.bundle.mjcf import add_bundle, compile_spec, set_environment
 from sma_mujoco.bundle.readout import BundleReadout
-from sma_mujoco.constants import AMBIENT_C, BUNDLE_LENGTH_M, REST_STRESS_PA, RIG_TIMESTEP_S, RIG_WIRES
+from sma_mujoco.constants import AMBIENT_C, BUNDLE_LENGTH_M, RIG_TIMESTEP_S, RIG_WIRES
 from sma_mujoco.resources import model_path
 from sma_mujoco.sim.loop import Constant, Plant, Profile
 from sma_mujoco.sim.loop import run as sim_run
 from sma_mujoco.sim.trace import Trace
+from sma_mujoco.testbed.constants import (CARRIAGE_MASS_KG, DEFAULT_PRELOAD_N, DEFAULT_SPRING_N_M, SAMPLE_HZ,
+                                          STILL_LOAD_KG)
 from sma_mujoco.wire.materials import DEFAULT_MATERIAL, WireMaterial
 
-SAMPLE_HZ = 100.0
-DEFAULT_PRELOAD_N = RIG_WIRES * REST_STRESS_PA * np.pi * DEFAULT_MATERIAL.diameter_m ** 2 / 4  # 9.90 N
-DEFAULT_SPRING_N_M = 600.0
-CARRIAGE_MASS_KG = 0.02
-STILL_LOAD_KG = 1e-4
 
 
 @dataclass(frozen=True)

@@ -15,14 +15,7 @@ Modules: ``config`` (TOML schema, located errors), ``design`` (one design, how a
 trial draws it), ``evaluate`` (objectives, constraints, cached controller models),
 ``study`` (creating and resuming the Optuna study) with ``storage`` (the database, lost
 trials), ``sampler`` (MOTPE / NSGA-II, per-trial seeds) and ``workers`` (the objective, worker
-processes, Ray), ``report`` (front, files),
-``run`` (the whole run), ``cli`` (the sub-command).
+processes, Ray), ``report`` (front, files), ``run`` (the whole run); the sub-command is
+``sma_mujoco.cli.explore``.
 """
 from __future__ import annotations
-
-
-def add_cli(sub) -> None:
-    """Register ``sma-finger explore`` (imports nothing heavy: Optuna loads when it runs)."""
-    from sma_mujoco.studies.explore.cli import add_cli as _add
-
-    _add(sub)

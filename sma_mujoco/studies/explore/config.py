@@ -60,7 +60,7 @@ from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr, Validat
 
 from sma_mujoco.constants import (BUNDLE_LENGTH_M, FINGER_POWER_BUDGET_W, HEAT_SINK_ALUMINIUM_W_K, JOINTS,
                                   MAX_WIRES_PER_MODULE)
-from sma_mujoco.control.kinds import KINDS
+from sma_mujoco.control.kinds import KINDS, MAX_SEED  # the samplers' seeds are numpy's 32-bit seeds
 from sma_mujoco.wire.materials import FLEXINOL_150UM, FLEXINOL_300UM, WireMaterial
 
 PALM_MAX_BUNDLE_LENGTH_MM = BUNDLE_LENGTH_M * 1e3  # the longest bundle that fits the palm (docs/model.md §1.1)
@@ -81,7 +81,6 @@ VERDICT_POSTURE = "cylindrical"  # tipforce.VERDICT_POSTURE: the grip of Table 3
 STUDY_DESIGN = {"wires": (15, 18, 45), "gears": (1.0, 1.6, 1.3), "pulley_radius_mm": 2.3,
                 "bundle_length_mm": PALM_MAX_BUNDLE_LENGTH_MM, "diameter_um": 150, "cooling": ("none", "none", "none")}
 HEAT_SINK_DEFAULT_W_K = HEAT_SINK_ALUMINIUM_W_K
-MAX_SEED = 2**32 - 1             # the samplers' seeds are numpy's 32-bit seeds
 
 
 class ConfigError(ValueError):

@@ -6,13 +6,47 @@ import math
 import time
 from pathlib import Path
 
+from sma_mujoco import interrupts, progress
+from sma_mujoco.cli.args import add_material_argument, int_range
+from sma_mujoco.cli.common import say, warn_overheating
+from sma_mujoco.constants import MAX_WIRES_PER_MODULE, RIG_WIRES
+from sma_mujoco.control.kinds import DEFAULT_LEVELS
+from sma_mujoco.io import check_output_dir, check_output_file, write_json_atomic
+
 MAX_LEVELS = 101  # 4 mA steps over 0..400 mA: ~25 x the default's FOD time already
 
 
-def _progress(msg: str) -> None:
-    from sma_mujoco import progress
+def add_cli(sub) -> None:
+    p = sub.add_parser(
+        "identify", help="identify the controller model (FOD Everett table, FOPTD, ITAE gains) on the test bed",
+        description="Run, on the simulated test bed, the FOD protocol (the current->strain Everett table), "
+                    "10 mA step tests at warm operating points on both major branches (local FOPTD models, "
+                    "Smith two-point), and cold step tests at 200-400 mA (the heat-up fit of Eq. 5-18: thermal "
+                    "time constant and onset current; the study's cold FOPTD models beside the analytical "
+                    "tau/Td of Eq. 5-16..5-19); tune the ITAE load-disturbance gains (Lopez et al. 1967) and "
+                    "save one versioned JSON artifact (never into the installed package).")
+    p.add_argument("--levels", type=int_range(2, MAX_LEVELS), default=DEFAULT_LEVELS, metavar="N",
+                   help=f"FOD grid levels over 0..I_max, 2..{MAX_LEVELS} (default {DEFAULT_LEVELS}: 20 mA steps); "
+                        "more levels = smaller interpolation error, longer identification")
+    p.add_argument("--wires", type=int_range(1, MAX_WIRES_PER_MODULE), default=RIG_WIRES, metavar="N",
+                   help=f"wires in the bundle, 1..{MAX_WIRES_PER_MODULE} (a palm module's most; default 8)")
+    add_material_argument(p, "the bundle's wire")
+    p.add_argument("--out", metavar="PATH",
+                   help="artifact path (default: runs/controllers/controller_<wires>x<material>.json)")
+    p.add_argument("--force", action="store_true", help="replace an existing artifact at --out")
+    p.set_defaults(func=cmd_identify)
 
-    progress.write(f"[{time.strftime('%H:%M:%S')}] {msg}")
+    p = sub.add_parser(
+        "control-experiments", help="run the control experiments CV1-CV6 for IP, PID, a-PID and the study's a-PID",
+        description="Run the study's control experiments CV1-CV6 (Table 6-3) on the 8 x 150 um test bed for "
+                    "inverse-Preisach open loop (ip), fixed-gain PID (pid), the corrected adaptive PID (apid) and "
+                    "the study's literal a-PID rule (apid-study); CV1 also reports the bang-bang limit of every "
+                    "step. Print a comparison table and optionally write JSON and PNG plots.")
+    p.add_argument("--json", metavar="PATH", help="write the results as JSON (atomically)")
+    p.add_argument("--plots", metavar="DIR", help="write PNG plots (reference vs measured strain, current)")
+    p.add_argument("--only", metavar="CV1,CV4", help="comma-separated subset of CV1..CV6 (default: all)")
+    p.add_argument("--model", metavar="PATH", help="controller model artifact (default: the shipped one)")
+    p.set_defaults(func=cmd_control_experiments)
 
 
 def default_artifact_path(wires: int, material) -> Path:
@@ -24,21 +58,10 @@ def check_artifact_path(out: "str | Path", force: bool) -> Path:
     """Refuse a path inside the shipped directories (the package, its models and tasks),
     an existing artifact without ``--force``, and anything that cannot be written — before
     the identification runs (``sma_mujoco.io.check_output_file``)."""
-    from sma_mujoco.io import check_output_file
-
     out = check_output_file(out, "--out")
     if out.exists() and not force:
         raise ValueError(f"--out {out}: already exists; add --force to replace it")
     return out
-
-
-def _warn_hot(report: dict) -> None:
-    from sma_mujoco import progress
-
-    for name, r in report.items():
-        if r["over_safe"]:
-            progress.write(f"warning: {name} wires reached {r['max_c']:.0f} °C, above their safe "
-                           f"{r['safe_c']:.0f} °C (materials.WireMaterial.safe_temp_c)")
 
 
 def format_identification(model) -> str:
@@ -69,7 +92,7 @@ def format_identification(model) -> str:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    from sma_mujoco import interrupts, progress
+    # heavy: scipy/numba (the test bed, the fits), deferred so --help is instant
     from sma_mujoco.control import identify as idf
     from sma_mujoco.testbed import TemperatureWatch
 
@@ -88,9 +111,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
     print(format_identification(model))
     for name, r in watch.report().items():
         print(f"hottest {name} wire: {r['max_c']:.0f} °C (safe <= {r['safe_c']:.0f} °C)")
-    _warn_hot(watch.report())
+    warn_overheating(watch.report())
     print(f"wrote {out}")
-    _progress(f"identification done in {time.perf_counter() - t0:.1f} s")
+    say(f"identification done in {time.perf_counter() - t0:.1f} s")
     return 0
 
 
@@ -108,10 +131,9 @@ def _experiment_weights(ex) -> dict:
 
 
 def cmd_control_experiments(args: argparse.Namespace) -> int:
-    from sma_mujoco import interrupts, progress
+    # heavy: scipy/numba (the test bed, the controllers), deferred so --help is instant
     from sma_mujoco.control import experiments as ex
     from sma_mujoco.control.identify import load_identification
-    from sma_mujoco.io import check_output_dir, check_output_file, write_json_atomic
     from sma_mujoco.testbed import TemperatureWatch
 
     check_output_file(args.json, "--json")
@@ -135,46 +157,9 @@ def cmd_control_experiments(args: argparse.Namespace) -> int:
         stages.finish()
     result["wire_temperature"] = watch.report()
     print(ex.format_table(result))
-    _warn_hot(result["wire_temperature"])
+    warn_overheating(result["wire_temperature"])
     if args.json:
         write_json_atomic(args.json, result)
         print(f"\nwrote {args.json}")
-    _progress(f"control experiments done in {time.perf_counter() - t0:.1f} s")
+    say(f"control experiments done in {time.perf_counter() - t0:.1f} s")
     return 0
-
-
-def add_cli(sub) -> None:
-    from sma_mujoco.cli import add_material_argument, int_range
-    from sma_mujoco.control.identify import DEFAULT_LEVELS
-    from sma_mujoco.finger import MAX_WIRES_PER_MODULE
-
-    p = sub.add_parser(
-        "identify", help="identify the controller model (FOD Everett table, FOPTD, ITAE gains) on the test bed",
-        description="Run, on the simulated test bed, the FOD protocol (the current->strain Everett table), "
-                    "10 mA step tests at warm operating points on both major branches (local FOPTD models, "
-                    "Smith two-point), and cold step tests at 200-400 mA (the heat-up fit of Eq. 5-18: thermal "
-                    "time constant and onset current; the study's cold FOPTD models beside the analytical "
-                    "tau/Td of Eq. 5-16..5-19); tune the ITAE load-disturbance gains (Lopez et al. 1967) and "
-                    "save one versioned JSON artifact (never into the installed package).")
-    p.add_argument("--levels", type=int_range(2, MAX_LEVELS), default=DEFAULT_LEVELS, metavar="N",
-                   help=f"FOD grid levels over 0..I_max, 2..{MAX_LEVELS} (default {DEFAULT_LEVELS}: 20 mA steps); "
-                        "more levels = smaller interpolation error, longer identification")
-    p.add_argument("--wires", type=int_range(1, MAX_WIRES_PER_MODULE), default=8, metavar="N",
-                   help=f"wires in the bundle, 1..{MAX_WIRES_PER_MODULE} (a palm module's most; default 8)")
-    add_material_argument(p, "the bundle's wire")
-    p.add_argument("--out", metavar="PATH",
-                   help="artifact path (default: runs/controllers/controller_<wires>x<material>.json)")
-    p.add_argument("--force", action="store_true", help="replace an existing artifact at --out")
-    p.set_defaults(func=cmd_identify)
-
-    p = sub.add_parser(
-        "control-experiments", help="run the control experiments CV1-CV6 for IP, PID, a-PID and the study's a-PID",
-        description="Run the study's control experiments CV1-CV6 (Table 6-3) on the 8 x 150 um test bed for "
-                    "inverse-Preisach open loop (ip), fixed-gain PID (pid), the corrected adaptive PID (apid) and "
-                    "the study's literal a-PID rule (apid-study); CV1 also reports the bang-bang limit of every "
-                    "step. Print a comparison table and optionally write JSON and PNG plots.")
-    p.add_argument("--json", metavar="PATH", help="write the results as JSON (atomically)")
-    p.add_argument("--plots", metavar="DIR", help="write PNG plots (reference vs measured strain, current)")
-    p.add_argument("--only", metavar="CV1,CV4", help="comma-separated subset of CV1..CV6 (default: all)")
-    p.add_argument("--model", metavar="PATH", help="controller model artifact (default: the shipped one)")
-    p.set_defaults(func=cmd_control_experiments)
