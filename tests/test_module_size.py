@@ -12,7 +12,6 @@ OVER_THE_LIMIT = {
     "sma_mujoco/control/experiments.py",
     "sma_mujoco/control/identify.py",
     "sma_mujoco/studies/rollout.py",
-    "sma_mujoco/studies/tipforce.py",
 }
 
 
