@@ -3,8 +3,8 @@ kinematics and underactuation, inverse dynamics, bundle sizing, grip postures an
 
 Modules: :mod:`.model` (``FingerParams``, building the MuJoCo model, ``Physics``),
 :mod:`.kinematics`, :mod:`.dynamics`, :mod:`.sizing`, :mod:`.trajectories`; the joint and
-phalanx names come from :mod:`sma_mujoco.constants`.  The package exposes the model's public API, so
-``from sma_mujoco import finger; finger.FingerParams(...)`` works.
+phalanx names come from :mod:`sma_mujoco.constants`.  The package exposes the model's public
+API, so ``from sma_mujoco import finger; finger.FingerParams(...)`` works.
 """
 
 import importlib as _importlib

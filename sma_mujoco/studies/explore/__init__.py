@@ -4,8 +4,8 @@
 *which actuation design gives the most fatigue-safe grip force and the fastest grip
 and release within the power and palm-space budget?*  An Optuna study
 (:mod:`.study`, :mod:`.storage`, :mod:`.sampler`, :mod:`.workers`: MOTPE by default,
-trials in an SQLite or any SQLAlchemy database, resumable, parallel workers, Ray) draws designs from a design space (:mod:`.config`:
-wires per bundle, gear ratios, pulley radius, bundle length, wire diameter,
+trials in an SQLite or any SQLAlchemy database, resumable, parallel workers, Ray) draws
+designs from a design space (:mod:`.config`: wires per bundle, gear ratios, pulley radius, bundle length, wire diameter,
 controller variant, cooling assist per bundle), measures each by running the model
 (:mod:`.evaluate`: the tip-force benchmark and the closed-loop grip cycles), and
 reports the Pareto front against the study's 15/18/45 design (:mod:`.report`).
