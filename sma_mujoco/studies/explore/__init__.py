@@ -11,11 +11,11 @@ controller variant, cooling assist per bundle), measures each by running the mod
 reports the Pareto front against the study's 15/18/45 design (:mod:`.report`).
 ``docs/model.md`` §15 describes the method and its numbers.
 
-Modules: ``config`` (TOML schema, located errors), ``design`` (one design, how a
-trial draws it), ``evaluate`` (objectives, constraints, cached controller models),
-``study`` (creating and resuming the Optuna study) with ``storage`` (the database, lost
-trials), ``sampler`` (MOTPE / NSGA-II, per-trial seeds) and ``workers`` (the objective, worker
-processes, Ray), ``report`` (front, files), ``run`` (the whole run); the sub-command is
-``sma_mujoco.cli.explore``.
+Modules: ``config`` (TOML schema, located errors), ``design`` (how a trial draws a
+design; the design itself is :mod:`sma_mujoco.finger.design`), ``evaluate`` (objectives,
+constraints, cached controller models), ``study`` (creating and resuming the Optuna study)
+with ``storage`` (the database, lost trials), ``sampler`` (MOTPE / NSGA-II, per-trial seeds)
+and ``workers`` (the objective, worker processes, Ray), ``report`` (front, files), ``run``
+(the whole run); the sub-command is ``sma_mujoco.cli.explore``.
 """
 from __future__ import annotations
