@@ -7,8 +7,8 @@ import time
 from sma_mujoco import interrupts, progress
 from sma_mujoco.cli.args import add_design_argument, add_threads_arg, finger_design, name_list
 from sma_mujoco.cli.common import design_record
+from sma_mujoco.constants import PHALANGES
 from sma_mujoco.finger import trajectories
-from sma_mujoco.finger.constants import PHALANGES
 from sma_mujoco.io import check_output_file, write_json_atomic
 
 

@@ -31,9 +31,8 @@ import warnings
 from pathlib import Path
 from typing import Callable
 
-from sma_mujoco.constants import BUNDLE_LENGTH_M
+from sma_mujoco.constants import BUNDLE_LENGTH_M, JOINTS
 from sma_mujoco.control import artifacts
-from sma_mujoco.finger.constants import JOINTS
 from sma_mujoco.finger.design import Design, parse_cooling_label
 from sma_mujoco.resources import data_dir
 from sma_mujoco.wire.materials import FLEXINOL_150UM, WireMaterial

@@ -54,8 +54,8 @@ import numpy as np
 
 from sma_mujoco import finger
 from sma_mujoco.bundle.readout import BundleReadout, CurrentCheck, bundles
+from sma_mujoco.constants import JOINTS, PHALANGES
 from sma_mujoco.finger import trajectories
-from sma_mujoco.finger.constants import JOINTS, PHALANGES
 from sma_mujoco.sim.batch import layout_key, run_batch
 from sma_mujoco.sim.loop import Constant, Plant
 from sma_mujoco.sim.loop import run as sim_run

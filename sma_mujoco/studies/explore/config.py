@@ -66,8 +66,8 @@ from typing import Annotated, Literal, Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr, ValidationError
 
+from sma_mujoco.constants import FINGER_POWER_BUDGET_W, JOINTS, MAX_WIRES_PER_MODULE
 from sma_mujoco.control.kinds import KINDS, MAX_SEED  # the samplers' seeds are numpy's 32-bit seeds
-from sma_mujoco.finger.constants import JOINTS, MAX_WIRES_PER_MODULE
 from sma_mujoco.finger.design import (  # noqa: F401  (the design's constants and cooling labels, named once)
     DIAMETERS_UM,
     HEAT_SINK_DEFAULT_W_K,
@@ -171,7 +171,7 @@ class _EvaluationTable(BaseModel):
 
 class _ConstraintsTable(BaseModel):
     model_config = _STRICT
-    power_budget_w: Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)] = 45.0
+    power_budget_w: Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)] = FINGER_POWER_BUDGET_W
     peak_power_w: Optional[Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]] = None
     max_hold_temp_c: Optional[Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]] = None
 
