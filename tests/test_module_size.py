@@ -11,7 +11,6 @@ OVER_THE_LIMIT = {
     "sma_mujoco/control/controller.py",
     "sma_mujoco/control/experiments.py",
     "sma_mujoco/control/identify.py",
-    "sma_mujoco/studies/rollout.py",
 }
 
 

@@ -11,7 +11,7 @@ from functools import cached_property
 import numpy as np
 
 from sma_mujoco.finger import trajectories
-from sma_mujoco.finger.constants import JOINTS
+from sma_mujoco.constants import JOINTS
 from sma_mujoco.sim import metrics
 from sma_mujoco.sim.trace import Trace
 
