@@ -23,7 +23,7 @@ import numpy as np
 
 from sma_mujoco import finger
 from sma_mujoco.control import KINDS, Controller, ControllerOptions
-from sma_mujoco.control.artifacts import load_bundle_identifications
+from sma_mujoco.studies.artifacts import load_bundle_identifications
 
 
 def _inputs(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

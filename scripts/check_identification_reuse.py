@@ -28,7 +28,8 @@ import numpy as np
 
 
 def _identify(n: int, cooling: str, levels: int):
-    from sma_mujoco.control import artifacts, identify
+    from sma_mujoco.control import identify
+    from sma_mujoco.studies import artifacts
     from sma_mujoco.studies.explore.config import parse_cooling_label
     from sma_mujoco.testbed import Testbed
 
@@ -62,9 +63,9 @@ def compare(a, b) -> dict:
 def grip_comparison() -> list[dict]:
     """The 15/18/45 finger at fast pace: shipped per-N models vs the one 45-wire model."""
     from sma_mujoco import finger
-    from sma_mujoco.control import artifacts, identify
+    from sma_mujoco.control import identify
     from sma_mujoco.finger import trajectories
-    from sma_mujoco.studies import rollout
+    from sma_mujoco.studies import artifacts, rollout
 
     params = finger.FingerParams()
     shipped = artifacts.load_bundle_identifications(params)
@@ -105,9 +106,8 @@ def reuse_cost(reused, pace: str = "medium", postures=None, own=None) -> dict:
     (reused − own) over the postures: ``formation_time_s`` [s], ``<joint>.rmse_<phase>_deg``
     [deg] and ``<joint>.hold_temp_c`` [K] for the MCP (15 wires) and the DIP (45 wires)."""
     from sma_mujoco import finger
-    from sma_mujoco.control import artifacts
     from sma_mujoco.finger import trajectories
-    from sma_mujoco.studies import rollout
+    from sma_mujoco.studies import artifacts, rollout
 
     params = finger.FingerParams()
     own = own or artifacts.load_bundle_identifications(params)

@@ -15,7 +15,7 @@ import argparse
 import sys
 import time
 
-from sma_mujoco.control import artifacts
+from sma_mujoco.studies import artifacts
 
 
 def main(argv=None) -> int:

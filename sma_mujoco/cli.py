@@ -174,8 +174,8 @@ def add_material_argument(parser: argparse.ArgumentParser, what: str = "every bu
 def bundle_identifications(params) -> list:
     """The controller models of a finger's bundles for a command: shipped, or cached under
     ``runs/controllers/``, or identified there now (with a progress bar; a few minutes each, once)."""
-    from sma_mujoco.control import artifacts
     from sma_mujoco.control import identify as idf
+    from sma_mujoco.studies import artifacts
 
     missing = artifacts.missing_identifications(params, artifacts.CACHE_DIR)
     if not missing:

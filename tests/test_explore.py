@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from sma_mujoco.control import artifacts
+from sma_mujoco.studies import artifacts
 from sma_mujoco.studies.explore import config, design, evaluate, report
 from sma_mujoco.studies.explore import run as explore_run
 from sma_mujoco.studies.explore import study as st

@@ -12,7 +12,7 @@ import shutil
 import pytest
 
 from sma_mujoco import cli, finger
-from sma_mujoco.control import artifacts
+from sma_mujoco.studies import artifacts
 from sma_mujoco.wire.materials import (
     DEFAULT_MATERIAL,
     FLEXINOL_150UM,

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from sma_mujoco import cli
-from sma_mujoco.control import Controller, artifacts
-from sma_mujoco.studies import rollout
+from sma_mujoco.control import Controller
+from sma_mujoco.studies import artifacts, rollout
 
 
 @pytest.fixture(scope="module")

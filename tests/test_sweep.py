@@ -9,8 +9,7 @@ from pathlib import Path
 import pytest
 
 from sma_mujoco import cli
-from sma_mujoco.control import artifacts
-from sma_mujoco.studies import rollout, sweep
+from sma_mujoco.studies import artifacts, rollout, sweep
 
 SHORT = """
 [sweep]

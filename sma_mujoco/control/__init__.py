@@ -13,8 +13,6 @@ Data flow, one module per stage:
   and batched (:class:`~.controller.Controller`); kinds ``apid`` (default),
   ``apid-study`` (the study's literal rule), ``pid``, ``ip``;
 * :mod:`.experiments` — the study's control experiments CV1–CV6 (Table 6-3);
-* :mod:`.artifacts`   — the finger bundles' artifacts: where each one is (shipped, or
-  a sweep's own), loading them, identifying a missing one;
 * :mod:`.cli`         — the ``identify`` and ``control-experiments`` commands.
 
 The controllers see only what a prosthesis could measure: bundle strain and the

@@ -36,9 +36,9 @@ import numpy as np
 from numba import njit
 
 from sma_mujoco import finger
-from sma_mujoco.control import Controller, artifacts
+from sma_mujoco.control import Controller
 from sma_mujoco.finger.model import set_bias_springs
-from sma_mujoco.studies import rollout
+from sma_mujoco.studies import artifacts, rollout
 from sma_mujoco.wire import preisach
 from sma_mujoco.wire.materials import FLEXINOL_150UM
 

@@ -64,7 +64,7 @@ def bundle_limits(params: finger.FingerParams = finger.FingerParams(), identific
     reaches each angle, the release (0 A until within 2° of open, or ``MAX_RELEASE_S``).  The six
     formations, then the releases, run at once on the batch engine (``threads``; identical to one
     at a time, ``docs/model.md`` §10.8)."""
-    from sma_mujoco.control.artifacts import load_bundle_identifications
+    from sma_mujoco.studies.artifacts import load_bundle_identifications
     from sma_mujoco.control.controller import Controller
     from sma_mujoco.tasks import finger_grip
 

@@ -26,12 +26,12 @@ from numba import njit
 from sma_mujoco import finger, sim
 from sma_mujoco.bundle.readout import check_clamps
 from sma_mujoco.control import controller as ctl
-from sma_mujoco.control.artifacts import load_bundle_identifications
 from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.finger import trajectories
 from sma_mujoco.sim import metrics
 from sma_mujoco.sim.loop import input_row_bytes
 from sma_mujoco.sim.trace import Layout, Trace, check_fits
+from sma_mujoco.studies.artifacts import load_bundle_identifications
 from sma_mujoco.wire.materials import WireMaterial
 
 CONTROLLERS = KINDS

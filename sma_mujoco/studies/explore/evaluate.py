@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from sma_mujoco.constants import BUNDLE_LENGTH_M
-from sma_mujoco.control import artifacts
+from sma_mujoco.studies import artifacts
 from sma_mujoco.studies.explore.config import (
     JOINTS,
     MAX_WIRES_PER_MODULE,

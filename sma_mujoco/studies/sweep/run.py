@@ -7,7 +7,7 @@ checked, the sweep refused before a file is made if one cannot run.
 rejects into error rows at once (a library caller's sweep) and fans the others out over a
 :class:`sma_mujoco.studies.parallel.Pool`.  A bundle with neither a shipped nor a
 cached controller model is identified once, first in the queue, into
-``OUT/identifications/`` (:mod:`sma_mujoco.control.artifacts`); the cases that do not need
+``OUT/identifications/`` (:mod:`sma_mujoco.studies.artifacts`); the cases that do not need
 it run beside it, those that do follow it.
 """
 from __future__ import annotations
@@ -21,9 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from sma_mujoco.control import artifacts
 from sma_mujoco.io import jsonable
-from sma_mujoco.studies import parallel
+from sma_mujoco.studies import artifacts, parallel
 from sma_mujoco.studies.sweep.cases import case_label, expand, resolve
 from sma_mujoco.studies.sweep.config import CASE_TABLES, ConfigError, SweepConfig
 from sma_mujoco.studies.sweep.store import ResultStore, finished_rows, make_row
