@@ -3,10 +3,11 @@
 Data flow, one module per stage:
 
 * :mod:`.identify`    — run the FOD protocol, the warm local step tests and the cold
-  reaction curves on a plant (the simulated test bed), build the current→strain
-  Everett table with the project's single Preisach implementation, fit the local
-  and cold FOPTD models and the heat-up model, and save / load the versioned
-  artifact (:class:`~.identify.Identification`);
+  reaction curves on a plant (the simulated test bed; :mod:`.identify.protocol`), build
+  the current→strain Everett table with the project's single Preisach implementation,
+  fit the local and cold FOPTD models, the heat-up model and the gains
+  (:mod:`.identify.fit`), and save / load the typed, versioned artifact
+  (:class:`~.identify.artifact.Identification`);
 * :mod:`.itae`        — the published ITAE load-disturbance PI/PID rule set;
 * :mod:`.controller`  — the one control law: inverse-Preisach feedforward +
   scheduled PI(D) with preheat, release cap and stall-aware anti-windup, compiled

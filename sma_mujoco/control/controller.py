@@ -1,7 +1,7 @@
 """The strain control law for SMA bundles: inverse-Preisach feedforward + scheduled PI(D).
 
 One implementation, compiled and batched: :class:`Controller` runs B bundles,
-each with its own identified model (:class:`~.identify.Identification`), in one
+each with its own identified model (:class:`~.identify.artifact.Identification`), in one
 numba call per control instant; a single bundle is the batch of one
 (:meth:`Controller.for_bundle`).  The control law (``docs/model.md`` §8)::
 
@@ -72,13 +72,8 @@ from numba import njit
 from scipy.interpolate import PchipInterpolator
 from scipy.signal import butter, sosfilt_zi
 
-from sma_mujoco.control.identify import (
-    FEEDBACK_MIN_MA,
-    KP_FULL_RANGE_ERROR,
-    NOMINAL_RATE_HZ,
-    Identification,
-    gain_tables,
-)
+from sma_mujoco.control.identify.artifact import Identification
+from sma_mujoco.control.identify.fit import FEEDBACK_MIN_MA, KP_FULL_RANGE_ERROR, NOMINAL_RATE_HZ, gain_tables
 from sma_mujoco.control.kinds import KINDS, MAX_SEED
 from sma_mujoco.wire import preisach as _pz
 
@@ -372,22 +367,22 @@ class Controller:
             p[_FBMIN] = FEEDBACK_MIN_MA / 1000.0 if kind == "apid-study" else 0.0
             g = m.gains if o.rate_hz == NOMINAL_RATE_HZ else gain_tables(m, o.rate_hz)
             kp_max = i_max / KP_FULL_RANGE_ERROR  # A per unit strain
-            rows = (g["apid"]["heating"], g["apid"]["cooling"]) if kind == "apid" else (g["apid-study"],) * 2
+            rows = (g.apid.heating, g.apid.cooling) if kind == "apid" else (g.apid_study,) * 2
             branch_tabs = []
             for br, r in enumerate(rows):
-                ia = np.array([x["current_ma"] for x in r], float) / 1000.0
-                kp = np.minimum(np.array([x["kp"] for x in r], float) * 100.0, kp_max if kind != "apid-study" else np.inf)
-                ti = np.array([x["ti_s"] for x in r], float)
-                td = np.array([x["td_s"] for x in r], float)
-                tau = np.array([x.get("model_tau_s", 0.0) for x in r], float)
-                kk = np.array([x.get("model_K", 0.0) for x in r], float) / 100.0  # %/A → strain per A
+                ia = np.array([x.current_ma for x in r], float) / 1000.0
+                kp = np.minimum(np.array([x.kp for x in r], float) * 100.0, kp_max if kind != "apid-study" else np.inf)
+                ti = np.array([x.ti_s for x in r], float)
+                td = np.array([x.td_s for x in r], float)
+                tau = np.array([x.model_tau_s or 0.0 for x in r], float)
+                kk = np.array([x.model_K or 0.0 for x in r], float) / 100.0  # %/A → strain per A
                 grid = np.linspace(ia[0], ia[-1], int(round((ia[-1] - ia[0]) / GAIN_TAB_STEP_A)) + 1)
                 branch_tabs.append([np.ascontiguousarray(PchipInterpolator(ia, v, extrapolate=False)(grid))
                                     for v in (kp, ti, td, tau, kk)])
                 p[_TABLO0 + br] = float(ia[0])
             tabs.append(branch_tabs)
-            fixed = g["pid"]
-            p[[_KP, _TI, _TD]] = (min(fixed["kp"] * 100.0, kp_max), fixed["ti_s"], fixed["td_s"])
+            fixed = g.pid
+            p[[_KP, _TI, _TD]] = (min(fixed.kp * 100.0, kp_max), fixed.ti_s, fixed.td_s)
         self._gain_len = np.array([[t[0].size for t in bt] for bt in tabs], dtype=np.int64)
         self._gain_tab = np.zeros((B, 2, 5, int(self._gain_len.max())))
         for b, bt in enumerate(tabs):

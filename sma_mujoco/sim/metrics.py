@@ -1,11 +1,28 @@
-"""Grip-cycle metrics from recorded traces (docs/model.md §10.5).
+"""Metrics of recorded traces: the grip cycle's (docs/model.md §10.5) and the level crossing every
+step-response measure is read with (:func:`crossing_time`).
 
 All functions take plain arrays sampled on a common time base ``t`` [s];
 angles in degrees, strains in % of the bundle length.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+
+def crossing_time(t: np.ndarray, y: np.ndarray, level: float, rising: bool = True, start: int = 0) -> float:
+    """First time (linear interpolation) after index ``start`` at which y crosses ``level``."""
+    y = np.asarray(y)
+    idx = np.nonzero(y[start:] >= level)[0] if rising else np.nonzero(y[start:] <= level)[0]
+    if idx.size == 0:
+        return math.nan
+    k = start + int(idx[0])
+    if k == 0:
+        return float(t[0])
+    y0, y1 = y[k - 1], y[k]
+    frac = 0.0 if y1 == y0 else (level - y0) / (y1 - y0)
+    return float(t[k - 1] + frac * (t[k] - t[k - 1]))
 
 
 def formation_time_s(t, q_deg, target_deg, t_start: float, t_end: float, tol_deg: float = 2.0) -> float:

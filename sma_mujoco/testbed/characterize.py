@@ -15,6 +15,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 
+from sma_mujoco.sim.metrics import crossing_time
 from sma_mujoco.testbed.rig import Record, TemperatureWatch, Testbed
 from sma_mujoco.wire import heat
 from sma_mujoco.wire.materials import DEFAULT_MATERIAL, FLEXINOL_150UM, FLEXINOL_300UM, WireMaterial
@@ -29,20 +30,6 @@ COUNTS = (3, 6, 9, 12, 15)
 def _steady(tb: Testbed, current_a: float, hold_s: float = HOLD_S) -> Record:
     tb.reset()
     return tb.run(current_a, hold_s)
-
-
-def crossing_time(t: np.ndarray, y: np.ndarray, level: float, rising: bool = True, start: int = 0) -> float:
-    """First time (linear interpolation) after index ``start`` at which y crosses ``level``."""
-    y = np.asarray(y)
-    idx = np.nonzero(y[start:] >= level)[0] if rising else np.nonzero(y[start:] <= level)[0]
-    if idx.size == 0:
-        return math.nan
-    k = start + int(idx[0])
-    if k == 0:
-        return float(t[0])
-    y0, y1 = y[k - 1], y[k]
-    frac = 0.0 if y1 == y0 else (level - y0) / (y1 - y0)
-    return float(t[k - 1] + frac * (t[k] - t[k - 1]))
 
 
 def rise_time_10_90(t: np.ndarray, strain: np.ndarray) -> float:
