@@ -9,6 +9,7 @@ Data flow, one module per stage:
   (:mod:`.identify.fit`), and save / load the typed, versioned artifact
   (:class:`~.identify.artifact.Identification`);
 * :mod:`.itae`        — the published ITAE load-disturbance PI/PID rule set;
+* :mod:`.options`     — the controller's settings (:class:`~.options.ControllerOptions`), checked once;
 * :mod:`.controller`  — the one control law: inverse-Preisach feedforward +
   scheduled PI(D) with preheat, release cap and stall-aware anti-windup, compiled
   and batched (:class:`~.controller.Controller`); kinds ``apid`` (default),
