@@ -131,7 +131,12 @@ def cmd_control_experiments(args: argparse.Namespace) -> int:
     with progress.Progress(total, "control experiments", "simulated s") as bar, TemperatureWatch() as watch:
         stages = progress.Stages(bar, is_stage=lambda m: stage_of(m) in ("IP", *ex.ALL),
                                  weight=lambda m: weights.get(stage_of(m), 1.0))
-        result = ex.run_experiments(only, model=model, plots_dir=args.plots, progress=stages)
+        result, runs = ex.experiment_runs(only, model=model, progress=stages)
+        if args.plots is not None:
+            from sma_mujoco.viz import control_plots as plots
+
+            for p in plots.all_plots(runs, Path(args.plots)):
+                stages(f"wrote {p}")
         stages.finish()
     result["wire_temperature"] = watch.report()
     print(ex.format_table(result))

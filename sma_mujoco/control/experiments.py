@@ -31,23 +31,15 @@ Protocols (our concrete reading of Table 6-3; durations are the study's, and
   peak (austenite) and held to the end; 0.5 N/wire in the JSON, sweep for the plots.
 * **CV6** as CV4 at 0.02, 0.05 Hz with air flow 0.3 m/s from the first peak on.
 
-Metrics (% strain): step rise time = 10–90 % of each step's own change (from the
-strain at the step to the mean of its last second), averaged over the steps that
-moved (``rise_times_s`` per step); CV1 also reports the physical limit
-``rise_time_limit_s`` per step — from the a-PID's state at the step, I_max (up)
-or 0 A (down) until the strain reaches the new level, 10–90 % of that change —
-and its means; steady-state RMSE over the last third of every step, transient RMSE over
-the first third; ``max_ss_error_pct`` = the largest |mean error| over the last
-third of the steps inside the disturbance window; tracking RMSE after the first
-period (at most 50 s, or 30 % of a shortened run) and phase lag from least-squares sinusoid fits at the drive
-frequency of reference and response (positive = response lags).
+Metrics (% strain; :mod:`sma_mujoco.sim.control_metrics`): step rise time, steady-state and
+transient RMSE, ``max_ss_error_pct`` in the disturbance window, tracking RMSE and phase lag; CV1
+also reports the physical limit ``rise_time_limit_s`` per step — from the a-PID's state at the
+step, I_max (up) or 0 A (down) until the strain reaches the new level, 10–90 % of that change —
+and its means.  The experiments return data; the command draws the plots.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from functools import cached_property
-from pathlib import Path
 from typing import Callable, Iterable
 
 import mujoco
@@ -61,8 +53,15 @@ from sma_mujoco.control.identify import (
 )
 from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.io import jsonable
+from sma_mujoco.sim.control_metrics import (
+    Run,
+    max_ss_error_in_window,
+    mean_or_nan,
+    step_metrics,
+    tracking_metrics,
+)
 from sma_mujoco.sim.loop import Constant
-from sma_mujoco.sim.trace import Trace
+from sma_mujoco.sim.metrics import crossing_time
 from sma_mujoco.testbed import SAMPLE_HZ, Testbed
 
 GRAVITY = 9.81
@@ -86,50 +85,6 @@ CLOSED_LOOP = ("pid", "apid", "apid-study")
 
 
 # ----------------------------------------------------------------------------- rollout
-@dataclass
-class Run:
-    """One closed-loop rollout sampled at 100 Hz after the settle (strain in %, current in A): a
-    view of the loop's :class:`~sma_mujoco.sim.Trace` (settle included), sample k at the k-th
-    control instant after the settle — the strain the controller measured there, the current it
-    commanded for the next 10 ms and that interval's power."""
-
-    trace: Trace
-    settle_steps: int
-    ref_pct: np.ndarray
-    step_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    window: tuple[float, float] | None = None  # disturbance on/off times
-
-    @cached_property
-    def t(self) -> np.ndarray:
-        return np.arange(self.ref_pct.size) / SAMPLE_HZ
-
-    @cached_property
-    def strain_pct(self) -> np.ndarray:
-        s = self.settle_steps
-        return self.trace.strain[s:s + self.ref_pct.size, 0] * 100.0
-
-    @cached_property
-    def current_a(self) -> np.ndarray:
-        return self.trace.current_a[self.settle_steps + 1:, 0]
-
-    @cached_property
-    def power_w(self) -> np.ndarray:
-        return self.trace.power_w[self.settle_steps + 1:, 0]
-
-    @property
-    def settle_energy_j(self) -> float:
-        return float(np.sum(self.trace.power_w[1:self.settle_steps + 1, 0]) / SAMPLE_HZ)
-
-    @property
-    def snapshots(self) -> tuple:
-        """Plant states (``mujoco.MjData`` copies) at the snapshot times of :func:`rollout`."""
-        return self.trace.snapshots
-
-    @property
-    def energy_j(self) -> float:
-        return float(np.sum(self.power_w) / SAMPLE_HZ) + self.settle_energy_j
-
-
 def _first_sample_at(time_s: float, n: int) -> int | None:
     """The first of n samples at or after ``time_s`` (time from the end of the settle); None if none."""
     k = np.nonzero(np.arange(n) / SAMPLE_HZ + 1e-9 >= time_s)[0]
@@ -173,14 +128,12 @@ def rollout(tb: Testbed, controller, ref_pct: np.ndarray, events: Iterable[tuple
     snaps = [n_settle + int(round(ts * SAMPLE_HZ)) for ts in snapshot_times]
     trace = tb.loop(controller, n_settle + n, strain_ref=strain_ref, heat_expected=heat, events=schedule,
                     snapshots=snaps)
-    return Run(trace=trace, settle_steps=n_settle, ref_pct=ref_pct)
+    return Run(trace=trace, settle_steps=n_settle, ref_pct=ref_pct, sample_hz=SAMPLE_HZ)
 
 
 def bang_bang_rise_s(tb: Testbed, state, target_pct: float, max_s: float = 15.0) -> tuple[float, float]:
     """Physical limit of one step from a saved plant ``state``: I_max (up) or 0 A (down) until the
     strain reaches ``target_pct``; returns (10–90 % time of that change, time to reach it) [s]."""
-    from sma_mujoco.testbed.characterize import crossing_time
-
     mujoco.mj_copyData(tb.data, tb.model, state)
     y0 = tb.strain()
     target = target_pct / 100.0
@@ -208,96 +161,6 @@ def step_reference(levels_pct, step_s: float) -> tuple[np.ndarray, np.ndarray]:
 def sine_reference(freq_hz: float, duration_s: float) -> np.ndarray:
     t = np.arange(int(round(duration_s * SAMPLE_HZ))) / SAMPLE_HZ
     return SINE_MID_PCT - SINE_AMP_PCT * np.cos(2 * math.pi * freq_hz * t)
-
-
-# ----------------------------------------------------------------------------- metrics
-def _segments(run: Run):
-    n = run.t.size
-    edges = np.r_[np.round(run.step_times * SAMPLE_HZ).astype(int), n]
-    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
-
-
-def step_rise_times(run: Run) -> list[float]:
-    """10–90 % rise time of each step's own change (NaN where the strain hardly moved)."""
-    from sma_mujoco.testbed.characterize import crossing_time
-
-    out = []
-    for a, b in _segments(run):
-        y = run.strain_pct[a:b]
-        t = run.t[a:b]
-        y0 = float(run.strain_pct[a])
-        yf = float(np.mean(y[-int(SAMPLE_HZ):]))
-        step = run.ref_pct[a] - (run.ref_pct[a - 1] if a > 0 else 0.0)
-        if abs(yf - y0) < 0.1 * abs(step) or abs(yf - y0) < 0.05:
-            out.append(math.nan)
-            continue
-        rising = yf > y0
-        t10 = crossing_time(t, y, y0 + 0.1 * (yf - y0), rising=rising)
-        t90 = crossing_time(t, y, y0 + 0.9 * (yf - y0), rising=rising)
-        out.append(t90 - t10)
-    return out
-
-
-def step_metrics(run: Run) -> dict:
-    err = run.ref_pct - run.strain_pct
-    ss, tr, ss_mean = [], [], []
-    for a, b in _segments(run):
-        third = max(1, (b - a) // 3)
-        ss.append(err[b - third:b])
-        tr.append(err[a:a + third])
-        ss_mean.append(float(np.mean(err[b - third:b])))
-    rise = step_rise_times(run)
-    up = [r for r, (a, _b) in zip(rise, _segments(run)) if run.ref_pct[a] > (run.ref_pct[a - 1] if a else 0)]
-    down = [r for r, (a, _b) in zip(rise, _segments(run)) if run.ref_pct[a] < (run.ref_pct[a - 1] if a else 0)]
-    finite = lambda v: [x for x in v if math.isfinite(x)]  # noqa: E731
-    return {"rise_time_s": _mean(finite(rise)), "rise_time_up_s": _mean(finite(up)),
-            "rise_time_down_s": _mean(finite(down)), "steps_moved": len(finite(rise)), "steps": len(rise),
-            "rmse_ss_pct": _rms(np.concatenate(ss)), "rmse_transient_pct": _rms(np.concatenate(tr)),
-            "rmse_pct": _rms(err), "ss_error_per_step_pct": ss_mean, "rise_times_s": rise,
-            "mean_current_a": float(np.mean(run.current_a)), "mean_power_w": float(np.mean(run.power_w)),
-            "energy_j": run.energy_j}
-
-
-def max_ss_error_in_window(run: Run) -> float:
-    if run.window is None:
-        return math.nan
-    t_on, t_off = run.window
-    err = run.ref_pct - run.strain_pct
-    worst = 0.0
-    for a, b in _segments(run):
-        third = max(1, (b - a) // 3)
-        if run.t[b - third] >= t_on and run.t[b - 1] <= t_off:
-            worst = max(worst, abs(float(np.mean(err[b - third:b]))))
-    return worst
-
-
-def sine_fit(t: np.ndarray, y: np.ndarray, freq_hz: float) -> tuple[float, float]:
-    """Least-squares ``y ≈ c + A·sin(ωt + φ)``; returns (A, φ [rad])."""
-    w = 2 * math.pi * freq_hz
-    basis = np.column_stack([np.ones_like(t), np.sin(w * t), np.cos(w * t)])
-    c, s, co = np.linalg.lstsq(basis, y, rcond=None)[0]
-    return float(math.hypot(s, co)), float(math.atan2(co, s))
-
-
-def tracking_metrics(run: Run, freq_hz: float) -> dict:
-    skip = min(1.0 / freq_hz, 50.0, 0.3 * float(run.t[-1]))  # the last bound only bites in shortened runs
-    m = run.t >= skip
-    t, r, y = run.t[m], run.ref_pct[m], run.strain_pct[m]
-    a_r, ph_r = sine_fit(t, r, freq_hz)
-    a_y, ph_y = sine_fit(t, y, freq_hz)
-    lag = math.degrees(ph_r - ph_y)
-    lag = (lag + 180.0) % 360.0 - 180.0
-    return {"rmse_pct": _rms(r - y), "phase_lag_deg": lag, "amplitude_ratio": a_y / a_r if a_r else math.nan,
-            "mean_power_w": float(np.mean(run.power_w[m]))}
-
-
-def _rms(x) -> float:
-    x = np.asarray(x, dtype=float)
-    return float(np.sqrt(np.mean(x * x))) if x.size else math.nan
-
-
-def _mean(v) -> float:
-    return float(np.mean(v)) if len(v) else math.nan
 
 
 # ----------------------------------------------------------------------------- the experiments
@@ -351,8 +214,8 @@ class Bench:
         down = [r for k, r in enumerate(rise) if CV1_LEVELS_PCT[k] < (CV1_LEVELS_PCT[k - 1] if k else 0.0)]
         finite = lambda v: [x for x in v if math.isfinite(x)]  # noqa: E731
         return {"rise_time_limit_s": rise, "time_to_level_limit_s": reach,
-                "rise_time_up_s": _mean(finite(up)), "rise_time_down_s": _mean(finite(down)),
-                "rise_time_s": _mean(finite(rise)), "how": "from the a-PID's state at each step: I_max (up) or 0 A "
+                "rise_time_up_s": mean_or_nan(finite(up)), "rise_time_down_s": mean_or_nan(finite(down)),
+                "rise_time_s": mean_or_nan(finite(rise)), "how": "from the a-PID's state at each step: I_max (up) or 0 A "
                                                           "(down) until the new level, 10-90 % of the change"}
 
     def _cv2_run(self, c: str, load_n: float) -> Run:
@@ -445,11 +308,11 @@ def identification_summary(model: Identification, ip_errors: list[float]) -> dic
             "units": {"K": "% strain per A", "kp": "A per % strain", "strain": "%", "current": "A unless _ma"}}
 
 
-def run_experiments(only: Iterable[str] = ALL, *, model: Identification | None = None,
+def experiment_runs(only: Iterable[str] = ALL, *, model: Identification | None = None,
                     duration_scale: float = 1.0, options: ControllerOptions | None = None,
-                    plots_dir: "str | Path | None" = None,
-                    progress: Callable[[str], None] | None = None) -> dict:
-    """Run the selected CV experiments; returns the JSON structure of ``control-experiments``."""
+                    progress: Callable[[str], None] | None = None) -> tuple[dict, dict]:
+    """Run the selected CV experiments; returns the JSON structure of ``control-experiments``
+    and the runs behind it (``{"IP": run, "CV1": {controller: run}, …}``, what the plots draw)."""
     say = progress or (lambda _m: None)
     only = [o.upper() for o in only]
     bad = [o for o in only if o not in ALL]
@@ -467,12 +330,14 @@ def run_experiments(only: Iterable[str] = ALL, *, model: Identification | None =
         res, runs = getattr(bench, name.lower())()
         out[name] = res
         all_runs[name] = runs
-    if plots_dir is not None:
-        from sma_mujoco.viz import control_plots as plots
+    return jsonable(out), all_runs
 
-        for p in plots.all_plots(all_runs, Path(plots_dir)):
-            say(f"wrote {p}")
-    return jsonable(out)
+
+def run_experiments(only: Iterable[str] = ALL, *, model: Identification | None = None,
+                    duration_scale: float = 1.0, options: ControllerOptions | None = None,
+                    progress: Callable[[str], None] | None = None) -> dict:
+    """Run the selected CV experiments; returns the JSON structure of ``control-experiments``."""
+    return experiment_runs(only, model=model, duration_scale=duration_scale, options=options, progress=progress)[0]
 
 
 def format_table(result: dict) -> str:
