@@ -43,7 +43,7 @@ study did.
    *knee* current at which the heating branch reaches 95 % of its maximum strain
    (beyond it heating buys almost no strain but costs power, the excess-heating
    loss of Eq. 5-15), used as the hold-current cap when the strain stalls.
-5. **Gains** (:func:`gain_tables`): ITAE load-disturbance rules (:mod:`.itae`) on
+5. **Gains** (:func:`gain_tables`): ITAE load-disturbance rules (:mod:`sma_mujoco.control.itae`) on
    the local forward models of each branch (``apid``), on one mid-range
    operating point (``pid``), and on the cold reaction curves (``apid-study``).
 6. **Artifact**: one versioned JSON (:class:`Identification`) with the Everett

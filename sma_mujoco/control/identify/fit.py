@@ -4,7 +4,7 @@ No plant access here: step responses in, models out.  Smith's two-point FOPTD fi
 warm local steps and of the cold reaction curves (Eq. 4-2, 4-9), the heat-up fit of the cold
 onsets (Eq. 5-18), the analytical τ/Td of the heat balance (Eq. 5-16…5-19, the one place that
 uses the material constants, reported beside the measured ones as the study did), the derived
-preheat and knee currents, and the ITAE gain tables of every controller kind (:mod:`..itae`,
+preheat and knee currents, and the ITAE gain tables of every controller kind (:mod:`sma_mujoco.control.itae`,
 Eq. 6-1); steps 2–5 of :mod:`sma_mujoco.control.identify`.
 """
 from __future__ import annotations
@@ -184,7 +184,7 @@ def kp_limit(max_current_a: float) -> float:
 
 def local_gain_rows(rows: list[dict], rate_hz: float = NOMINAL_RATE_HZ, max_current_a: float = 0.4) -> list[dict]:
     """ITAE settings per operating point of one branch, from its forward local models
-    (:func:`.itae.tune_local`, the loop adding half a control period of zero-order hold, Kp
+    (:func:`sma_mujoco.control.itae.tune_local`, the loop adding half a control period of zero-order hold, Kp
     limited by :func:`kp_limit`); a point without a model takes its nearest valid
     neighbour's (``source`` says which)."""
     out = []
