@@ -74,7 +74,7 @@ from scipy.signal import butter, sosfilt_zi
 from sma_mujoco.control.identify.artifact import Identification
 from sma_mujoco.control.identify.fit import FEEDBACK_MIN_MA, KP_FULL_RANGE_ERROR, NOMINAL_RATE_HZ, gain_tables
 from sma_mujoco.control.kinds import KINDS
-from sma_mujoco.control.options import MAX_NOISE_STD, ControllerOptions  # noqa: F401  (rollout reads ctl.MAX_NOISE_STD)
+from sma_mujoco.control.options import ControllerOptions
 from sma_mujoco.wire import preisach as _pz
 
 DERIVATIVE_FILTER_N = 10.0

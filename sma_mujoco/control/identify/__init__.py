@@ -94,7 +94,6 @@ from sma_mujoco.control.identify.fit import (
     schedule_gains,
 )
 from sma_mujoco.control.identify.protocol import (
-    DEFAULT_LEVELS,
     DEFAULT_STEP_CURRENTS_MA,
     LOCAL_COOLING_MA,
     LOCAL_HEATING_MA,
@@ -106,6 +105,7 @@ from sma_mujoco.control.identify.protocol import (
     run_fod,
     run_local_steps,
 )
+from sma_mujoco.control.kinds import DEFAULT_LEVELS
 from sma_mujoco.testbed import RigConfig, Testbed
 from sma_mujoco.wire.materials import DEFAULT_MATERIAL, WireMaterial
 from sma_mujoco.wire.preisach import EverettTable

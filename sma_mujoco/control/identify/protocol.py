@@ -18,7 +18,6 @@ from sma_mujoco.control.identify.fit import fit_fopdt_step
 from sma_mujoco.sim.loop import Constant
 from sma_mujoco.testbed import SAMPLE_HZ, Testbed
 
-DEFAULT_LEVELS = 21                       # 20 mA grid over 0…400 mA
 DEFAULT_STEP_CURRENTS_MA = tuple(range(200, 401, 20))
 #: Operating points of the local step tests, per branch (mA); the forward step ends on them.
 LOCAL_HEATING_MA = tuple(range(220, 401, 20))
