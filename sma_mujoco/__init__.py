@@ -19,24 +19,36 @@ from pathlib import Path as _Path
 _os.environ.setdefault("MUJOCO_GL", "disable")
 
 
-def _numba_cache_dir() -> str:
+_source_hash: str | None = None
+
+
+def source_hash() -> str:
+    """A hash of the package's Python sources (computed once per process)."""
+    global _source_hash
+    if _source_hash is None:
+        root = _Path(__file__).resolve().parent
+        h = _hashlib.sha1()
+        for path in sorted(root.rglob("*.py")):
+            h.update(path.relative_to(root).as_posix().encode())
+            h.update(path.read_bytes())
+        _source_hash = h.hexdigest()
+    return _source_hash
+
+
+def numba_cache_dir() -> str:
     """numba's on-disk cache keyed by the package sources.
 
     numba invalidates a cached function when its own file changes, not when a
     function it calls from another module does; a per-source-hash directory makes
     any edit of the package recompile everything once instead of running stale code.
+    The SMA callbacks are cached there too, per MuJoCo build (``bundle/cfuncs.py``).
     """
-    root = _Path(__file__).resolve().parent
-    h = _hashlib.sha1()
-    for path in sorted(root.rglob("*.py")):
-        h.update(path.relative_to(root).as_posix().encode())
-        h.update(path.read_bytes())
     base = _Path(_os.environ.get("XDG_CACHE_HOME", _Path.home() / ".cache")) / "sma_mujoco"
-    return str(base / f"numba-{h.hexdigest()[:12]}")
+    return str(base / f"numba-{source_hash()[:12]}")
 
 
 if "NUMBA_CACHE_DIR" not in _os.environ:
-    _os.environ["NUMBA_CACHE_DIR"] = _numba_cache_dir()
+    _os.environ["NUMBA_CACHE_DIR"] = numba_cache_dir()
 
 
 def _checkout_subpackages() -> None:

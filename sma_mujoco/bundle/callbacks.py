@@ -12,19 +12,30 @@ The callbacks find the parameters and state through the ``mjModel``/``mjData`` f
 offsets that ``mujoco.introspect`` describes (:mod:`.mjlayout`: laid out once per
 process and cross-checked against the running library; no read outside a struct, no
 per-data registration), so copies of models and data made by any library work
-unchanged.
+unchanged.  The offsets are constants of the installed MuJoCo build: the callbacks are
+compiled from :mod:`.cfuncs` with them as literals and cached on disk by numba, so
+only the first process after an install or an edit compiles them (it says so on
+stderr, once); every process still verifies the layout before it uses them.
 """
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import importlib.util
+import os
+import re
+import sys
+import tempfile
 import threading
+from pathlib import Path
 
 import mujoco
-from numba import carray, cfunc, njit, types
+import numba
+from numba import cfunc, types
 from numba.extending import intrinsic
 
+from sma_mujoco import progress
 from sma_mujoco.bundle import mjlayout as _mjlayout
-from sma_mujoco.bundle.kernel import bundle_force, sma_step
-from sma_mujoco.bundle.params import ACTDIM, MAGIC, NPARAM, Param
 
 
 # ----------------------------------------------------------------------------- raw memory
@@ -94,61 +105,87 @@ def _callback_fields() -> dict[str, tuple[_mjlayout.Field, int]]:
 _lock = threading.Lock()
 _callbacks = {}
 
+# the template's offset names and the fields they stand for (cfuncs.py, the line marked <offsets>)
+_OFFSET_NAMES = {"OFF_ACT": "act", "OFF_ACTDOT": "act_dot", "OFF_CTRL": "ctrl", "OFF_LEN": "actuator_length",
+                 "OFF_USER": "actuator_user", "OFF_ACTADR": "actuator_actadr", "OFF_NUMERIC": "numeric_data",
+                 "OFF_NUSER": "nuser_actuator", "OFF_DT": "opt.timestep"}
+_TEMPLATE = Path(__file__).with_name("cfuncs.py")
+_MARK = re.compile(r"^OFF_ACT = .*# <offsets>$", re.M)
+
+
+def _native_source(off: dict[str, int]) -> str:
+    """``cfuncs.py`` with the offsets ``off`` (field name → bytes) as literals."""
+    if set(off) != set(_OFFSET_NAMES.values()):
+        raise ValueError(f"callback offsets for {sorted(off)}, expected {sorted(_OFFSET_NAMES.values())}")
+    lines = "\n".join(f"{name} = {int(off[field])}  # {field}" for name, field in _OFFSET_NAMES.items())
+    source, n = _MARK.subn(lambda _m: lines, _TEMPLATE.read_text(encoding="utf-8"))
+    if n != 1:
+        raise RuntimeError(f"{_TEMPLATE} has no single line marked <offsets>")
+    return source
+
+
+def _native_path(source: str) -> Path:
+    """Where the compiled copy of ``source`` lives: numba's cache directory (keyed by the package
+    sources, ``sma_mujoco/__init__.py``), named by a hash of the source — its offsets —, the package
+    sources (whatever ``NUMBA_CACHE_DIR`` is) and the MuJoCo build."""
+    import sma_mujoco
+
+    key = hashlib.sha1("\0".join((source, sma_mujoco.source_hash(), mujoco.__version__, mujoco.mj_versionString(),
+                                   numba.__version__)).encode()).hexdigest()[:16]
+    base = Path(os.environ.get("NUMBA_CACHE_DIR") or sma_mujoco.numba_cache_dir())
+    return base / "callbacks" / f"sma_callbacks_{key}.py"
+
+
+def _write_once(path: Path, source: str) -> None:
+    """Write ``source`` to ``path`` unless it holds it already (numba's cache checks the file's
+    time stamp: an unchanged file keeps its cached code); atomically (parallel workers)."""
+    try:
+        if path.read_text(encoding="utf-8") == source:
+            return
+    except OSError:
+        pass
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(source)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
 
 def _build_callbacks(off: dict[str, int]):
-    OFF_ACT = off["act"]
-    OFF_ACTDOT = off["act_dot"]
-    OFF_CTRL = off["ctrl"]
-    OFF_LEN = off["actuator_length"]
-    OFF_USER = off["actuator_user"]
-    OFF_ACTADR = off["actuator_actadr"]
-    OFF_NUMERIC = off["numeric_data"]
-    OFF_NUSER = off["nuser_actuator"]
-    OFF_DT = off["opt.timestep"]
-    sig = types.float64(types.voidptr, types.voidptr, types.int32)
+    """The two callbacks compiled for the offsets ``off``, loaded from numba's on-disk cache when a
+    process compiled them before (module docstring of :mod:`.cfuncs`); a compile says so once on stderr."""
+    source = _native_source(off)
+    path = _native_path(source)
+    try:
+        _write_once(path, source)
+    except OSError:  # a cache directory that cannot be written: compile a private copy, uncached
+        path = Path(tempfile.mkdtemp(prefix="sma_callbacks_")) / path.name
+        path.write_text(source, encoding="utf-8")
+    done = path.with_suffix(".compiled")
+    if not done.exists():
+        progress.write(f"compiling the SMA actuator callbacks for MuJoCo {mujoco.__version__} "
+                       f"(once; cached in {path.parent})")
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # numba's cached code names the module its globals live in
+    spec.loader.exec_module(mod)
+    dyn = cfunc(mod.SIGNATURE, nopython=True, cache=True)(mod.act_dyn)
+    bias = cfunc(mod.SIGNATURE, nopython=True, cache=True)(mod.act_bias)
+    if not done.exists():
+        with contextlib.suppress(OSError):
+            done.touch()
+    return dyn, bias
 
-    @njit(inline="always")
-    def sma_params(mi, i):
-        """Address of actuator i's parameters if it is an SMA bundle, else 0."""
-        nuser = _i64p(mi + OFF_NUSER)[0]  # mjtSize
-        if nuser < NPARAM:
-            return 0
-        adr = _i64p(mi + OFF_USER)[0] + 8 * i * nuser
-        return adr if _f64p(adr)[0] == MAGIC else 0  # Param.MAGIC = 0
 
-    @njit(inline="always")
-    def act_of(mi, di, i, offset):
-        """Actuator i's slice of d->act (offset OFF_ACT) or d->act_dot (OFF_ACTDOT)."""
-        adr = _i32p(_i64p(mi + OFF_ACTADR)[0])[i]
-        return carray(_f64p(_i64p(di + offset)[0] + 8 * adr), (ACTDIM,))
-
-    @cfunc(sig, nopython=True)
-    def act_dyn(m, d, i):
-        mi = _addr(m)
-        di = _addr(d)
-        pa = sma_params(mi, i)
-        if pa == 0:
-            return 0.0
-        p = carray(_f64p(pa), (NPARAM,))
-        ctrl = _f64p(_i64p(di + OFF_CTRL)[0])[i]
-        length = _f64p(_i64p(di + OFF_LEN)[0])[i]
-        dt = _f64p(mi + OFF_DT)[0]
-        nl = int(p[Param.TABLE_LEVELS])
-        table = carray(_f64p(_i64p(mi + OFF_NUMERIC)[0] + 8 * int(p[Param.TABLE_ADR])), (nl, nl))
-        sma_step(p, act_of(mi, di, i, OFF_ACT), act_of(mi, di, i, OFF_ACTDOT), ctrl, length, dt, table)
-        return 0.0
-
-    @cfunc(sig, nopython=True)
-    def act_bias(m, d, i):
-        mi = _addr(m)
-        di = _addr(d)
-        pa = sma_params(mi, i)
-        if pa == 0:
-            return 0.0
-        length = _f64p(_i64p(di + OFF_LEN)[0])[i]
-        return bundle_force(carray(_f64p(pa), (NPARAM,)), act_of(mi, di, i, OFF_ACT), length)
-
-    return act_dyn, act_bias
+def loaded_from_cache() -> bool | None:
+    """Whether this process's callbacks came from numba's on-disk cache (None: not built yet)."""
+    if "dyn" not in _callbacks:
+        return None
+    return all(getattr(_callbacks[k], "cache_hits", 0) > 0 for k in ("dyn", "bias"))
 
 
 def install() -> None:
