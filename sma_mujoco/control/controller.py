@@ -316,6 +316,33 @@ def _control_step(kind, preheat_on, lead_on, ref, meas_in, heat_expected, everet
         counters[0] = k_noise + 1
 
 
+@njit(cache=True)
+def _instant(t, ref_in, meas_in_src, heat_in, clock, due_tol, kind, preheat_on, lead_on, ref, meas_in, heat_expected,
+             everett, prm, gain_tab, gain_len, s, cum, n, s_base, cum_base, ref_m, integ, dterm, prev_meas, rate,
+             stall_t, stalled, theta, first, noise, noise_std, sos, zi, zi_unit, counters, law_prm, dt, n_filt,
+             tab_step, meas, i_ff, out):
+    """One call of the controller at time ``t``: the zero-order hold, the inputs, :func:`_control_step`.
+
+    ``clock[0]``: the next control instant (−inf: none yet; ``Controller._due``'s arithmetic).
+    Returns 0 when the instant is not due (``out`` holds the last command), 1 when ``out`` is new,
+    2 when the noise block is used up (nothing changed: the caller refills it and calls again).
+    """
+    t_next = clock[0]
+    if t + due_tol * dt < t_next:
+        return 0
+    if noise_std > 0.0 and counters[0] >= noise.shape[1]:
+        return 2
+    clock[0] = (t if t_next == -math.inf else max(t_next, t - dt)) + dt
+    for b in range(ref.shape[0]):
+        ref[b] = ref_in[b]
+        meas_in[b] = meas_in_src[b]
+        heat_expected[b] = heat_in[b]
+    _control_step(kind, preheat_on, lead_on, ref, meas_in, heat_expected, everett, prm, gain_tab, gain_len, s, cum,
+                  n, s_base, cum_base, ref_m, integ, dterm, prev_meas, rate, stall_t, stalled, theta, first, noise,
+                  noise_std, sos, zi, zi_unit, counters, law_prm, dt, n_filt, tab_step, meas, i_ff, out)
+    return 1
+
+
 # ----------------------------------------------------------------------------- the controller
 class Controller:
     """B bundles with their own identified models, one compiled call per control instant.
@@ -460,7 +487,7 @@ class Controller:
         self._stalled[:] = False
         self._first[:] = True
         self._heat[:] = False
-        self._t_next = -math.inf
+        self._clock = np.full(1, -math.inf)  # the next control instant (_due, _instant)
         # one independent, reproducible stream per bundle
         self._rngs = [np.random.default_rng([self.options.seed, k]) for k in self._streams]
         self._counters[:] = (self._noise.shape[1], 0)  # noise block used up: refill on the first noisy call
@@ -509,24 +536,43 @@ class Controller:
 
     # -- the control instant -------------------------------------------------
     def _due(self, t: float) -> bool:
-        """Zero-order hold at the control rate: True once per period (``DUE_TOLERANCE``)."""
-        if t + DUE_TOLERANCE * self.dt < self._t_next:
+        """Zero-order hold at the control rate: True once per period (``DUE_TOLERANCE``); the
+        arithmetic of the compiled :func:`_instant`."""
+        t_next = self._clock[0]
+        if t + DUE_TOLERANCE * self.dt < t_next:
             return False
-        self._t_next = (t if self._t_next == -math.inf else max(self._t_next, t - self.dt)) + self.dt
+        self._clock[0] = (t if t_next == -math.inf else max(t_next, t - self.dt)) + self.dt
         return True
 
+    def refill_noise(self) -> None:
+        """The next block of sensor noise, one stream per bundle (when :func:`_instant` asks for it)."""
+        for b, rng in enumerate(self._rngs):
+            rng.standard_normal(out=self._noise[b])
+        self._counters[0] = 0
+
+    def instant_args(self) -> tuple:
+        """``(clock, DUE_TOLERANCE, *kernel arguments)``: what :func:`_instant` takes after its
+        inputs, bound once (the simulation loop's compiled control period calls it with them)."""
+        return (self._clock, DUE_TOLERANCE, *self._args)
+
     def __call__(self, t: float, strain_ref, strain_measured, heat_expected=None) -> np.ndarray:
-        if not self._due(t):
-            return self._out
-        self._ref[:] = strain_ref
-        self._meas_in[:] = strain_measured
-        if heat_expected is None:
-            self._heat[:] = False
-        else:
-            self._heat[:] = heat_expected
-        if self._noisy and self._counters[0] >= self._noise.shape[1]:
-            for b, rng in enumerate(self._rngs):
-                rng.standard_normal(out=self._noise[b])
-            self._counters[0] = 0
-        _control_step(*self._args)
+        ref, meas, heat = strain_ref, strain_measured, heat_expected
+        if not (_is_row(ref, self.batch, np.float64) and _is_row(meas, self.batch, np.float64)
+                and _is_row(heat, self.batch, np.bool_)):
+            # scalars, lists, other dtypes: broadcast into the input buffers (the kernel copies them onto themselves)
+            if t + DUE_TOLERANCE * self.dt < self._clock[0]:
+                return self._out  # held: the inputs are not read
+            self._ref[:] = ref
+            self._meas_in[:] = meas
+            self._heat[:] = False if heat is None else heat
+            ref, meas, heat = self._ref, self._meas_in, self._heat
+        args = self.instant_args()
+        if _instant(float(t), ref, meas, heat, *args) == 2:
+            self.refill_noise()
+            _instant(float(t), ref, meas, heat, *args)
         return self._out
+
+
+def _is_row(a, n: int, dtype) -> bool:
+    """``a`` is a 1-D array of ``n`` values of ``dtype`` (what the compiled instant reads as it is)."""
+    return type(a) is np.ndarray and a.dtype == dtype and a.shape == (n,)
