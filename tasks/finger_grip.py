@@ -222,6 +222,10 @@ class GripTask(base.Task):
             raise ValueError(f"bundle currents must be finite, got {action} ({finger.JOINTS[bad]}: {action[bad]})")
         return action
 
+    # the identity on finite currents, raising otherwise: sim.run checks the same in its compiled
+    # control period and calls this only on a non-finite current (the message is this one's)
+    check_action.loop_check = "finite"
+
     def before_step(self, action, physics):
         """Bundle currents [A], checked by :meth:`check_action`."""
         physics.data.ctrl[:] = self.check_action(action)

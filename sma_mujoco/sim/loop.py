@@ -101,17 +101,39 @@ class Profile:
         return self._out
 
 
+# ----------------------------------------------------------------------------- early stops
+class OpenAfter:
+    """An early stop: from row ``first_row`` on, once every recorded joint is within ``tol_rad``
+    of 0 (the finger open).  Given alone as ``run``'s ``stop`` with a Controller as the policy,
+    it is evaluated inside the compiled control period (:mod:`sma_mujoco.sim.closed`)."""
+
+    def __init__(self, first_row: int, tol_rad: float):
+        self.first_row = int(first_row)
+        self.tol_rad = float(tol_rad)
+
+    def __call__(self, row: int, trace: Trace) -> bool:
+        return row >= self.first_row and _all_open(trace.q_rad, row, self.tol_rad)
+
+
+@njit(cache=True)
+def _all_open(q, row, tol):
+    for j in range(q.shape[1]):
+        if abs(q[row, j]) > tol:
+            return False
+    return True
+
+
 # ----------------------------------------------------------------------------- the loop
-def _rows(values, steps: int, bundles: int, dtype, name: str) -> list:
-    """One row per step (views made once, before the loop); ``None``: zeros / False."""
+def _table(values, steps: int, bundles: int, dtype, name: str) -> np.ndarray:
+    """The ``(steps, bundles)`` contiguous array of a per-step input; ``None``: zeros / False."""
     if values is None:
-        return [np.zeros(bundles, dtype=dtype)] * steps
+        return np.zeros((steps, bundles), dtype=dtype)
     a = np.asarray(values, dtype=dtype)
     if a.ndim == 1 and bundles == 1:
         a = a[:, None]
     if a.shape != (steps, bundles):
         raise ValueError(f"{name} must have one row of {bundles} per step ({steps}, {bundles}), got {a.shape}")
-    return list(np.ascontiguousarray(a))
+    return np.ascontiguousarray(a)
 
 
 def _bundle_params(plant: Plant) -> np.ndarray:
@@ -170,6 +192,11 @@ def run(plant: Plant, policy, steps: int, *, substeps: int, hold: int = 1, strai
     written (default :class:`~sma_mujoco.bundle.readout.CurrentCheck`: a NaN/inf raises, a
     request outside [0, I_max] warns once; the grip task passes its action check).
     Returns the trace, trimmed to the rows sampled.
+
+    A :class:`~sma_mujoco.control.Controller` of the plant's bundles as the policy, with the
+    default check or one marked ``loop_check = "finite"`` (the identity on finite currents,
+    raising otherwise: the grip task's), runs each control period as one compiled call
+    (:mod:`sma_mujoco.sim.closed`): the same commands, the same trace, bit for bit.
     """
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
         raise ValueError(f"steps must be an integer ≥ 0, got {steps!r}")
@@ -183,11 +210,9 @@ def run(plant: Plant, policy, steps: int, *, substeps: int, hold: int = 1, strai
     layout = Layout(nb, len(qadr), len(cadr))
     check_fits(steps + 1, layout, f"a run of {steps} control steps", extra_row_bytes=input_row_bytes(nb))
     trace = Trace.allocate(steps + 1, layout)
-    buf = trace.buffer
     idx = np.array([*readout.ids, *readout.adr, *qadr, *cadr], dtype=np.int64)
-    prm = _bundle_params(plant)
-    refs = _rows(strain_ref, steps, nb, float, "strain_ref")
-    heats = _rows(heat_expected, steps, nb, bool, "heat_expected")
+    refs = _table(strain_ref, steps, nb, float, "strain_ref")
+    heats = _table(heat_expected, steps, nb, bool, "heat_expected")
     schedule = sorted(((int(k), fn) for k, fn in events), key=lambda e: e[0])
     if any(k < 0 for k, _ in schedule):
         raise ValueError("event steps must be ≥ 0")
@@ -195,52 +220,143 @@ def run(plant: Plant, policy, steps: int, *, substeps: int, hold: int = 1, strai
     if any(not 0 <= r <= steps for r in snap_rows):
         raise ValueError(f"snapshot rows must be in [0, {steps}], got {snap_rows}")
     check = validate if validate is not None else CurrentCheck(readout)
+    loop = _Loop(plant, trace, idx, refs, heats, schedule, snap_rows, substeps, hold, check)
 
-    # mjData's arrays are views bound once (their memory does not move while d lives)
-    ctrl, act, alen, afrc, qpos, sdata = d.ctrl, d.act, d.actuator_length, d.actuator_force, d.qpos, d.sensordata
-    ids = readout.ids
-    nj, nc = layout.joints, layout.contacts
-    strain_now = np.empty(nb)
-    _sample(0, d.time, buf, idx, prm, nb, nj, nc, ctrl, act, alen, afrc, qpos, sdata, strain_now)
-    copies = []
-    ev, snap = 0, 0
-    next_event = schedule[0][0] if schedule else -1
-    next_snap = snap_rows[0] if snap_rows else -1
-    t_start = d.time
-    rows, stopped = steps + 1, False
     gc_was_enabled = gc.isenabled()
     gc.disable()  # the loop makes no reference cycles; a full collection would stall it for ms
     try:
         t_loop = time.perf_counter()
-        for k in range(steps):
-            if k == next_event:
-                while ev < len(schedule) and schedule[ev][0] == k:
-                    schedule[ev][1]()
-                    ev += 1
-                next_event = schedule[ev][0] if ev < len(schedule) else -1
-                prm = _bundle_params(plant)  # an event may change the bundles' ambient
-            if k == next_snap:
-                copies.append(copy_state(m, d))
-                snap += 1
-                next_snap = snap_rows[snap] if snap < len(snap_rows) else -1
-            if k % hold == 0:
-                ctrl[ids] = check(policy(d.time - t_start, refs[k], strain_now, heats[k]))
-            mujoco.mj_step(m, d, substeps)
-            _sample(k + 1, d.time, buf, idx, prm, nb, nj, nc, ctrl, act, alen, afrc, qpos, sdata, strain_now)
-            if hook is not None:
-                hook(k + 1, d)
-            if stop is not None and stop(k + 1, trace):
-                rows, stopped = k + 2, True
-                break
+        if _compiled_check(validate) is not None and getattr(policy, "instant_args", None) is not None \
+                and getattr(policy, "batch", None) == nb:
+            rows, stopped = loop.controller(policy, steps, stop, hook, _compiled_check(validate) == "range")
+        else:
+            rows, stopped = loop.python(policy, steps, stop, hook)
         loop_wall_s = time.perf_counter() - t_loop
     finally:
         if gc_was_enabled:
             gc.enable()
-    if next_snap == rows - 1 == steps:
-        copies.append(copy_state(m, d))
-    out = trace.trimmed(rows, snapshots=copies, stopped=stopped, loop_wall_s=loop_wall_s)
+    if loop.next_snap == rows - 1 == steps:
+        loop.copies.append(copy_state(m, d))
+    out = trace.trimmed(rows, snapshots=loop.copies, stopped=stopped, loop_wall_s=loop_wall_s)
     out.power_w[:] = readout.power_at(out.current_a, out.xi)  # once per run (docs/model.md §10.7)
     return out
+
+
+def _compiled_check(validate) -> str | None:
+    """The check the compiled control period runs in place of ``validate`` (calling it on a fault):
+    ``"range"`` for the default ``CurrentCheck``, ``"finite"`` for a check marked so, else None."""
+    if validate is None:
+        return "range"
+    return "finite" if getattr(validate, "loop_check", None) == "finite" else None
+
+
+class _Loop:
+    """One run's state and its two ways through the steps: any policy called from Python
+    (:meth:`python`), or a Controller's compiled control period (:meth:`controller`)."""
+
+    def __init__(self, plant: Plant, trace: Trace, idx, refs, heats, schedule, snap_rows, substeps, hold, check):
+        self.plant, self.trace, self.refs, self.heats = plant, trace, refs, heats
+        self.schedule, self.snap_rows, self.substeps, self.hold, self.check = schedule, snap_rows, substeps, hold, check
+        self.copies: list = []
+        self.ev = self.snap = 0
+        self.next_event = schedule[0][0] if schedule else -1
+        self.next_snap = snap_rows[0] if snap_rows else -1
+        d = plant.data
+        nb = len(plant.readout.ids)
+        layout = trace.layout
+        self.prm = _bundle_params(plant)
+        self.strain_now = np.empty(nb)
+        # mjData's arrays are views bound once (their memory does not move while d lives)
+        self.sample_args = (trace.buffer, idx, self.prm, nb, layout.joints, layout.contacts, d.ctrl, d.act,
+                            d.actuator_length, d.actuator_force, d.qpos, d.sensordata, self.strain_now)
+        self.t_start = d.time
+        _sample(0, d.time, *self.sample_args)
+
+    def before(self, k: int) -> None:
+        """The events of step k and its snapshot (before its command)."""
+        if k == self.next_event:
+            while self.ev < len(self.schedule) and self.schedule[self.ev][0] == k:
+                self.schedule[self.ev][1]()
+                self.ev += 1
+            self.next_event = self.schedule[self.ev][0] if self.ev < len(self.schedule) else -1
+            self.prm[:] = _bundle_params(self.plant)  # an event may change the bundles' ambient
+        if k == self.next_snap:
+            self.copies.append(copy_state(self.plant.model, self.plant.data))
+            self.snap += 1
+            self.next_snap = self.snap_rows[self.snap] if self.snap < len(self.snap_rows) else -1
+
+    def python(self, policy, steps: int, stop, hook) -> tuple[int, bool]:
+        """Every step from Python: the policy, its check, ``mj_step``, one compiled sample."""
+        m, d, trace, check, hold, substeps = self.plant.model, self.plant.data, self.trace, self.check, self.hold, \
+            self.substeps
+        ctrl, ids, t_start, sample_args = d.ctrl, self.plant.readout.ids, self.t_start, self.sample_args
+        refs, heats = list(self.refs), list(self.heats)  # row views made once
+        strain_now = self.strain_now
+        for k in range(steps):
+            if k == self.next_event or k == self.next_snap:
+                self.before(k)
+            if k % hold == 0:
+                ctrl[ids] = check(policy(d.time - t_start, refs[k], strain_now, heats[k]))
+            mujoco.mj_step(m, d, substeps)
+            _sample(k + 1, d.time, *sample_args)
+            if hook is not None:
+                hook(k + 1, d)
+            if stop is not None and stop(k + 1, trace):
+                return k + 2, True
+        return steps + 1, False
+
+    def controller(self, policy, steps: int, stop, hook, check_range: bool) -> tuple[int, bool]:
+        """Each control period as one compiled call after ``mj_step`` (:func:`sma_mujoco.sim.closed.period`):
+        the sample, the early stop (an :class:`OpenAfter`), the next command.  Python runs between
+        them only where it must: events, snapshots, a hook or another stop (the command then waits
+        for them), a noise refill, a current the compiled check refuses (``validate`` decides)."""
+        from sma_mujoco.sim import closed  # imports control, which imports this module: only for a Controller
+
+        m, d, trace, check, hold, substeps = self.plant.model, self.plant.data, self.trace, self.check, self.hold, \
+            self.substeps
+        readout = self.plant.readout
+        nb = len(readout.ids)
+        ids = np.asarray(readout.ids, dtype=np.int64)
+        compiled_stop = isinstance(stop, OpenAfter) and trace.layout.joints > 0
+        py_stop = None if (stop is None or compiled_stop) else stop
+        static = (*self.sample_args, stop.first_row if compiled_stop else -1, stop.tol_rad if compiled_stop else 0.0,
+                  1 + 6 * nb, self.refs, self.heats, ids, np.ascontiguousarray(readout.i_max, dtype=float),
+                  check_range, *policy.instant_args())
+        period, out, ctrl = closed.period, policy._out, d.ctrl
+        eager = hook is None and py_stop is None  # the next command in the same call as the sample
+
+        def command(k: int) -> None:
+            code = period(k, False, True, k, d.time, *static)
+            if code == closed.NOISE:
+                policy.refill_noise()
+                code = period(k, False, True, k, d.time, *static)
+            if code == closed.FAULT:
+                ctrl[ids] = check(out)
+
+        issued = False
+        for k in range(steps):
+            if k == self.next_event or k == self.next_snap:
+                self.before(k)
+            if not issued and k % hold == 0:
+                command(k)
+            mujoco.mj_step(m, d, substeps)
+            row = k + 1
+            issued = (eager and row < steps and row % hold == 0 and row != self.next_event
+                      and row != self.next_snap)
+            code = period(row, True, issued, row, d.time, *static)
+            if code:
+                if code == closed.STOPPED:
+                    return row + 1, True
+                if code == closed.NOISE:
+                    policy.refill_noise()
+                    code = period(row, False, True, row, d.time, *static)
+                if code == closed.FAULT:
+                    ctrl[ids] = check(out)
+            if hook is not None:
+                hook(row, d)
+            if py_stop is not None and py_stop(row, trace):
+                return row + 1, True
+        return steps + 1, False
 
 
 def copy_state(m: mujoco.MjModel, d: mujoco.MjData) -> mujoco.MjData:

@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 import numpy as np
-from numba import njit
 
 from sma_mujoco import finger, sim
 from sma_mujoco.bundle.readout import check_clamps
@@ -30,7 +29,7 @@ from sma_mujoco.control.artifacts import load_bundle_identifications
 from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.finger import trajectories
 from sma_mujoco.sim import metrics
-from sma_mujoco.sim.loop import input_row_bytes
+from sma_mujoco.sim.loop import OpenAfter, input_row_bytes
 from sma_mujoco.sim.trace import Layout, Trace, check_fits
 from sma_mujoco.wire.materials import WireMaterial
 
@@ -86,25 +85,6 @@ RELEASE_TAIL_S = 10.0   # how long a rollout goes on after the reference release
 OPEN_TOL_DEG = 2.0      # "open": every joint within 2° of the extended posture
 
 
-class _OpenAfter:
-    """The rollout's early stop: from ``first_row`` on, every joint within ``tol_rad`` of open."""
-
-    def __init__(self, first_row: int, tol_rad: float):
-        self.first_row = first_row
-        self.tol_rad = tol_rad
-
-    def __call__(self, row: int, trace: Trace) -> bool:
-        return row >= self.first_row and _all_open(trace.q_rad, row, self.tol_rad)
-
-
-@njit(cache=True)
-def _all_open(q, row, tol):
-    for j in range(q.shape[1]):
-        if abs(q[row, j]) > tol:
-            return False
-    return True
-
-
 class _WithoutHeat:
     """A policy ``(t, strain_ref, strain_measured)`` called with the loop's four arguments."""
 
@@ -147,7 +127,7 @@ def simulate(env, policy, *, release_tail_s: float = RELEASE_TAIL_S, per_physics
     hold = n_sub if per_physics_step else 1
     if hold > 1:
         strain_ref, heat = np.repeat(strain_ref, hold, axis=0), np.repeat(heat, hold, axis=0)
-    opened = _OpenAfter(n_cycle * hold, math.radians(OPEN_TOL_DEG))
+    opened = OpenAfter(n_cycle * hold, math.radians(OPEN_TOL_DEG))
     return sim.run(sim.finger_plant(env.physics), policy, t_ctrl.size * hold, substeps=n_sub // hold, hold=hold,
                    strain_ref=strain_ref, heat_expected=heat, hook=hook, validate=env.task.check_action,
                    stop=opened if stop is None else (lambda row, trace: opened(row, trace) or stop(row, trace)))
@@ -347,7 +327,7 @@ def run_episodes(cases: list[tuple[str, str]], controller: str = "apid", *, seed
             steps.append(t_ctrl.size)
             refs.append(np.ascontiguousarray(ref.strains))
             heats.append(np.ascontiguousarray(ref.heat_expected))
-            stops.append(_OpenAfter(n_cycle, math.radians(OPEN_TOL_DEG)))
+            stops.append(OpenAfter(n_cycle, math.radians(OPEN_TOL_DEG)))
             starts.append(float(env.physics.data.time))
         nb = len(identifications)
         policy = ctl.Controller(identifications * len(members), controller, options or ctl.ControllerOptions(seed=seed),

@@ -1,0 +1,54 @@
+"""The one-finger loop's control period as one compiled call, when the policy is a Controller.
+
+:func:`sma_mujoco.sim.loop.run` steps a :class:`~sma_mujoco.control.Controller` through
+:func:`period` (``docs/model.md`` §10.7): after ``mj_step`` one call samples the plant into
+its trace row, evaluates the early stop (:class:`~sma_mujoco.sim.loop.OpenAfter`), runs the
+controller's instant on the step's reference row and the strains just sampled
+(:func:`sma_mujoco.control.controller._instant`), checks the currents (finite; and within
+[0, I_max] for the default check) and writes them to ``mjData.ctrl``.  Everything it touches
+is bound once per run; nothing is allocated.  Imported by the loop only for a Controller
+(``control`` imports ``sim.loop``: this module imports ``control``).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from sma_mujoco.control.controller import _instant
+from sma_mujoco.sim.loop import _all_open, _sample
+
+# return codes of period()
+OK, STOPPED, NOISE, FAULT = 0, 1, 2, 3
+
+
+@njit(cache=True)
+def period(row, sample, command, k, t,
+           buf, idx, prm, nb, nj, nc, ctrl, act, alen, afrc, qpos, sdata, strain_now,
+           stop_row, stop_tol, q_col,
+           refs, heats, ids, i_max, check_range,
+           clock, due_tol, kind, preheat_on, lead_on, ref, meas_in, heat_expected, everett, cprm, gain_tab, gain_len,
+           s, cum, n, s_base, cum_base, ref_m, integ, dterm, prev_meas, rate, stall_t, stalled, theta, first, noise,
+           noise_std, sos, zi, zi_unit, counters, law_prm, dt, n_filt, tab_step, meas, i_ff, out):
+    """Sample row ``row`` (if ``sample``), the early stop, then the command of control step ``k`` at
+    time ``t`` (if ``command``).  Returns :data:`OK`; :data:`STOPPED` (row sampled, the stop holds:
+    no command); :data:`NOISE` (the controller's noise block is used up: refill, call again with
+    ``sample`` False); :data:`FAULT` (a current is not finite, or outside [0, I_max] under
+    ``check_range``: nothing written, the caller's check decides)."""
+    if sample:
+        _sample(row, t, buf, idx, prm, nb, nj, nc, ctrl, act, alen, afrc, qpos, sdata, strain_now)
+        if 0 <= stop_row <= row and _all_open(buf[:, q_col:q_col + nj], row, stop_tol):
+            return STOPPED
+    if not command:
+        return OK
+    if _instant(t - buf[0, 0], refs[k], strain_now, heats[k], clock, due_tol, kind, preheat_on, lead_on, ref,
+                meas_in, heat_expected, everett, cprm, gain_tab, gain_len, s, cum, n, s_base, cum_base, ref_m, integ,
+                dterm, prev_meas, rate, stall_t, stalled, theta, first, noise, noise_std, sos, zi, zi_unit, counters,
+                law_prm, dt, n_filt, tab_step, meas, i_ff, out) == 2:
+        return NOISE
+    for j in range(nb):
+        c = out[j]
+        if not np.isfinite(c) or (check_range and (c < 0.0 or c > i_max[j])):
+            return FAULT
+    for j in range(nb):
+        ctrl[ids[j]] = out[j]
+    return OK
