@@ -212,3 +212,28 @@ def test_idle_finger_does_not_creep_to_the_onset(model):
     c = Controller.for_bundle(model, "apid")
     out = _drive(c, [0.0] * 6000, [-2e-4] * 6000)
     assert out.max() < 0.05 * model.onset_current_a
+
+
+def test_the_compiled_hold_is_due_when_the_python_hold_is(model):
+    """The compiled instant's zero-order hold (``_instant``) decides as ``Controller._due`` does,
+    call for call, on a summed clock with calls between the instants."""
+    from sma_mujoco.control import controller as ctl
+
+    a, b = Controller.for_bundle(model, "pid"), Controller.for_bundle(model, "pid")
+    ref, meas, heat = np.full(1, 0.02), np.full(1, 0.01), np.zeros(1, dtype=bool)
+    t, compiled, python = 0.0, [], []
+    for _ in range(5000):
+        compiled.append(ctl._instant(t, ref, meas, heat, *a.instant_args()))
+        python.append(int(b._due(t)))
+        t += 0.0025  # four calls per 10 ms period
+    assert compiled == python and sum(compiled) == 1250
+
+
+def test_scalar_and_row_inputs_give_the_same_commands(model):
+    """Scalars (broadcast in Python) and (B,) rows (read by the compiled instant as they are)."""
+    a, b = Controller([model, model], "apid"), Controller([model, model], "apid")
+    for k in range(200):
+        t, r, y = k * 0.01, 0.005 + 1e-4 * k, 0.004 + 9e-5 * k
+        out_a = a(t, r, y, True).copy()
+        out_b = b(t, np.full(2, r), np.full(2, y), np.ones(2, dtype=bool)).copy()
+        assert np.array_equal(out_a, out_b)

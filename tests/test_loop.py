@@ -189,3 +189,141 @@ def test_snapshot_state_restarts_the_run(tb):
     mujoco.mj_copyData(tb.data, tb.model, first.snapshots[0])
     again = tb.loop(profile, 12)
     assert np.array_equal(again.strain[:, 0], first.strain[8:, 0])
+
+
+# ----------------------------------------------------------------------------- the compiled control period
+class _ViaPython:
+    """A Controller behind a plain callable: the loop steps it from Python (its reference path)."""
+
+    uses_heat_expected = True
+
+    def __init__(self, controller):
+        self.controller = controller
+
+    def __call__(self, t, strain_ref, strain_measured, heat_expected):
+        return self.controller(t, strain_ref, strain_measured, heat_expected)
+
+
+def _grip_run(policy, steps=1100, **kwargs):
+    """``steps`` control steps of a fast cylindrical grip cycle (and its released tail) through sim.run."""
+    from sma_mujoco.tasks import finger_grip
+
+    env = finger_grip.load("cylindrical", "fast")
+    env.reset()
+    t_ctrl, _, n_sub, _ = rollout.control_instants(env)
+    ref = env.task.reference(t_ctrl[:steps])
+    return sim.run(sim.finger_plant(env.physics), policy, steps, substeps=n_sub, strain_ref=ref.strains,
+                   heat_expected=ref.heat_expected, validate=env.task.check_action, **kwargs), env
+
+
+@pytest.fixture(scope="module")
+def finger_models():
+    from sma_mujoco.finger import FingerParams
+
+    return rollout.load_bundle_identifications(FingerParams())
+
+
+@pytest.mark.parametrize("options", [None, dict(noise_std=1e-4, seed=5, filter_cutoff_hz=20.0)],
+                         ids=["plain", "noise+filter"])
+def test_a_controller_gives_the_same_trace_through_the_compiled_period_as_through_python(finger_models, options):
+    """The compiled control period (sample, stop, instant, check, ctrl write in one call) is the
+    Python loop bit for bit: with the task's early stop, events and snapshots between periods, and
+    a sensor-noise block refilled mid-run (1100 steps > the 1024 samples of a block)."""
+    from sma_mujoco.control import ControllerOptions
+
+    opts = ControllerOptions(**options) if options else None
+    stop = sim.OpenAfter(1050, math.radians(2.0))
+    runs = []
+    for policy in (Controller(finger_models, "apid", opts), _ViaPython(Controller(finger_models, "apid", opts))):
+        air = []
+        trace, env = _grip_run(policy, stop=stop, snapshots=[0, 333, 1100],
+                               events=[(250, lambda: air.append(1)), (250, lambda: air.append(2)), (0, lambda: None)])
+        runs.append((trace, air))
+    (fast, air_fast), (slow, air_slow) = runs
+    assert fast.stopped and fast.steps == 1050  # open long before: stopped at its first row
+    assert np.array_equal(fast.buffer, slow.buffer)
+    assert fast.stopped == slow.stopped and fast.steps == slow.steps
+    assert air_fast == air_slow == [1, 2]
+    assert len(fast.snapshots) == len(slow.snapshots)
+    for a, b in zip(fast.snapshots, slow.snapshots):
+        assert np.array_equal(a.qpos, b.qpos) and np.array_equal(a.act, b.act) and np.array_equal(a.ctrl, b.ctrl)
+
+
+def test_the_compiled_stop_ends_where_the_python_stop_does(finger_models):
+    """OpenAfter evaluated inside the compiled period stops at the row a Python stop does."""
+    stop = sim.OpenAfter(660, math.radians(2.0))
+    compiled, _ = _grip_run(Controller(finger_models), stop=stop)
+    python, _ = _grip_run(Controller(finger_models), stop=lambda row, trace: stop(row, trace))
+    assert compiled.stopped and python.stopped
+    assert compiled.steps == python.steps < 1100
+    assert np.array_equal(compiled.buffer, python.buffer)
+
+
+def test_a_hook_sees_the_plant_before_the_next_command_is_written(finger_models):
+    """With a hook the next command waits for it: the hook sees ctrl as the step ended."""
+    seen = []
+    trace, env = _grip_run(Controller(finger_models), steps=300,
+                           hook=lambda row, data: seen.append((row, data.ctrl.copy())))
+    assert [r for r, _ in seen] == list(range(1, 301))
+    for row, ctrl in seen:
+        assert np.array_equal(np.clip(ctrl, 0.0, None), trace.current_a[row])
+
+
+def test_the_compiled_check_hands_a_refused_current_to_the_caller_check(finger_models):
+    """The default check in the compiled period: currents outside [0, I_max] go to CurrentCheck,
+    which warns once and passes them on, as the Python loop does; the trace is the same."""
+    import dataclasses
+
+    from sma_mujoco.bundle.readout import CurrentLimitWarning
+    from sma_mujoco.tasks import finger_grip
+
+    traces = []
+    for policy in (Controller(finger_models), _ViaPython(Controller(finger_models))):
+        env = finger_grip.load("cylindrical", "fast")
+        env.reset()
+        plant = sim.finger_plant(env.physics)
+        low = copy_with_i_max(plant.readout, 0.2)
+        t_ctrl, _, n_sub, _ = rollout.control_instants(env)
+        ref = env.task.reference(t_ctrl[:200])
+        with pytest.warns(CurrentLimitWarning, match="outside") as caught:
+            traces.append(sim.run(dataclasses.replace(plant, readout=low), policy, 200, substeps=n_sub,
+                                  strain_ref=ref.strains, heat_expected=ref.heat_expected))
+        assert len([w for w in caught if "outside" in str(w.message)]) == 1
+    assert np.array_equal(traces[0].buffer, traces[1].buffer)
+
+
+def copy_with_i_max(readout, i_max_a):
+    """A copy of a BundleReadout whose current limit is ``i_max_a`` (the check's, not the plant's)."""
+    import copy
+
+    low = copy.copy(readout)
+    low.i_max = np.full_like(np.asarray(readout.i_max, dtype=float), i_max_a)
+    return low
+
+
+def test_a_check_marked_finite_runs_compiled_and_is_called_only_on_a_fault(finger_models):
+    """A check marked ``loop_check = "finite"`` is replaced by the compiled finiteness test (the
+    controller's currents are finite: never called), and called by the Python loop every period."""
+    class Counting:
+        loop_check = "finite"
+
+        def __init__(self):
+            self.calls = 0
+
+        def __call__(self, currents):
+            self.calls += 1
+            return currents
+
+    from sma_mujoco.tasks import finger_grip
+
+    counts = []
+    for policy in (Controller(finger_models), _ViaPython(Controller(finger_models))):
+        env = finger_grip.load("cylindrical", "fast")
+        env.reset()
+        check = Counting()
+        t_ctrl, _, n_sub, _ = rollout.control_instants(env)
+        ref = env.task.reference(t_ctrl[:100])
+        sim.run(sim.finger_plant(env.physics), policy, 100, substeps=n_sub, strain_ref=ref.strains,
+                heat_expected=ref.heat_expected, validate=check)
+        counts.append(check.calls)
+    assert counts == [0, 100]
