@@ -26,6 +26,12 @@ power is computed once, after the loop, over the whole current and phase columns
 :class:`sma_mujoco.control.Controller`, or the open-loop :class:`Constant` and
 :class:`Profile` below — anything with that call signature (``reset()`` is the
 caller's business).
+
+With a :class:`~sma_mujoco.control.Controller` as the policy (and the default check or one
+marked ``loop_check = "finite"``) steps 2 and 4 of a control period are one compiled call
+after ``mj_step`` (:mod:`sma_mujoco.sim.closed`): the sample of row k + 1, the early stop
+when it is an :class:`OpenAfter`, the controller's instant on reference row k + 1, the check
+and the ``ctrl`` write; the trace is the same bit for bit (``docs/model.md`` §10.7).
 """
 from __future__ import annotations
 
