@@ -487,7 +487,9 @@ class Controller:
         self._stalled[:] = False
         self._first[:] = True
         self._heat[:] = False
-        self._clock = np.full(1, -math.inf)  # the next control instant (_due, _instant)
+        if not hasattr(self, "_clock"):  # the next control instant (_due, _instant): one array for the
+            self._clock = np.empty(1)     # controller's life, so that what instant_args() bound stays its own
+        self._clock[0] = -math.inf
         # one independent, reproducible stream per bundle
         self._rngs = [np.random.default_rng([self.options.seed, k]) for k in self._streams]
         self._counters[:] = (self._noise.shape[1], 0)  # noise block used up: refill on the first noisy call
