@@ -83,6 +83,7 @@ class GripTrace:
 
 RELEASE_TAIL_S = 10.0   # how long a rollout goes on after the reference release, to measure the release lag
 OPEN_TOL_DEG = 2.0      # "open": every joint within 2° of the extended posture
+_OpenAfter = OpenAfter   # the rollout's early stop under its former name (the sweep's batched cycles use it)
 
 
 class _WithoutHeat:
