@@ -9,8 +9,8 @@ from pathlib import Path
 from sma_mujoco import interrupts, progress
 from sma_mujoco.cli.args import add_material_argument, int_range
 from sma_mujoco.cli.common import say, warn_overheating
+from sma_mujoco.constants import MAX_WIRES_PER_MODULE, RIG_WIRES
 from sma_mujoco.control.kinds import DEFAULT_LEVELS
-from sma_mujoco.finger.constants import MAX_WIRES_PER_MODULE
 from sma_mujoco.io import check_output_dir, check_output_file, write_json_atomic
 
 MAX_LEVELS = 101  # 4 mA steps over 0..400 mA: ~25 x the default's FOD time already
@@ -28,7 +28,7 @@ def add_cli(sub) -> None:
     p.add_argument("--levels", type=int_range(2, MAX_LEVELS), default=DEFAULT_LEVELS, metavar="N",
                    help=f"FOD grid levels over 0..I_max, 2..{MAX_LEVELS} (default {DEFAULT_LEVELS}: 20 mA steps); "
                         "more levels = smaller interpolation error, longer identification")
-    p.add_argument("--wires", type=int_range(1, MAX_WIRES_PER_MODULE), default=8, metavar="N",
+    p.add_argument("--wires", type=int_range(1, MAX_WIRES_PER_MODULE), default=RIG_WIRES, metavar="N",
                    help=f"wires in the bundle, 1..{MAX_WIRES_PER_MODULE} (a palm module's most; default 8)")
     add_material_argument(p, "the bundle's wire")
     p.add_argument("--out", metavar="PATH",

@@ -2,14 +2,14 @@
 kinematics and underactuation, inverse dynamics, bundle sizing, grip postures and trajectories.
 
 Modules: :mod:`.model` (``FingerParams``, building the MuJoCo model, ``Physics``),
-:mod:`.kinematics`, :mod:`.dynamics`, :mod:`.sizing`, :mod:`.trajectories`,
-:mod:`.constants`.  The package exposes the model's public API, so
-``from sma_mujoco import finger; finger.FingerParams(...)`` works.
+:mod:`.kinematics`, :mod:`.dynamics`, :mod:`.sizing`, :mod:`.trajectories`; the joint and
+phalanx names come from :mod:`sma_mujoco.constants`.  The package exposes the model's public
+API, so ``from sma_mujoco import finger; finger.FingerParams(...)`` works.
 """
 
 import importlib as _importlib
 
-from sma_mujoco.finger.constants import JOINTS, MAX_WIRES_PER_MODULE, PHALANGES
+from sma_mujoco.constants import JOINTS, MAX_WIRES_PER_MODULE, PHALANGES
 
 #: Name → the module that defines it (``model`` imports MuJoCo and dm_control).
 _API = {
@@ -28,7 +28,7 @@ _API = {
     "pulley_layout": "sma_mujoco.finger.model",
     "wire_area_m2": "sma_mujoco.finger.model",
 }
-_SUBMODULES = ("constants", "dynamics", "kinematics", "model", "sizing", "trajectories")
+_SUBMODULES = ("dynamics", "kinematics", "model", "sizing", "trajectories")
 
 __all__ = ["COOLING_KINDS", "JOINTS", "MAX_WIRES_PER_MODULE", "ORIENTATIONS", "PHALANGES", "TOUCH_SENSORS",
            "BundleCooling", "FingerParams", "Physics", "add_bundles", "build_model", "build_spec",

@@ -33,8 +33,8 @@ from dataclasses import dataclass, replace
 from typing import Callable, Iterable
 
 from sma_mujoco import finger, resources
+from sma_mujoco.constants import JOINTS, PHALANGES
 from sma_mujoco.finger import trajectories
-from sma_mujoco.finger.constants import JOINTS, PHALANGES
 from sma_mujoco.studies.tipforce_rig import measure_many
 from sma_mujoco.wire.materials import FATIGUE_SAFE_STRESS_PA
 
