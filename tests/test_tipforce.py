@@ -10,8 +10,8 @@ import pytest
 
 from sma_mujoco import finger
 from sma_mujoco.bundle.readout import BundleReadout, CurrentLimitWarning, set_currents
+from sma_mujoco.constants import PHALANGES
 from sma_mujoco.finger import trajectories
-from sma_mujoco.finger.constants import PHALANGES
 from sma_mujoco.sim.batch import layout_key
 from sma_mujoco.studies import tipforce, tipforce_rig
 

@@ -9,7 +9,7 @@ from sma_mujoco import interrupts
 from sma_mujoco.calibrate.parameters import PARAMETERS
 from sma_mujoco.cli.args import finite_float, int_range, nonnegative_float, positive_float
 from sma_mujoco.cli.common import say
-from sma_mujoco.finger.constants import MAX_WIRES_PER_MODULE
+from sma_mujoco.constants import AMBIENT_C, BUNDLE_LENGTH_M, MAX_WIRES_PER_MODULE
 from sma_mujoco.io import atomic_path, check_output_file, write_json_atomic
 from sma_mujoco.studies.parallel import default_workers
 from sma_mujoco.testbed.constants import DEFAULT_PRELOAD_N, DEFAULT_SPRING_N_M
@@ -36,13 +36,15 @@ def add_cli(sub) -> None:
                    help="wires in the bundle: one count, or one per trace (default 8; held-out traces use the first)")
     p.add_argument("--diameter-um", type=int, choices=DIAMETERS_UM, default=150,
                    help="wire diameter; its preset is where the fit starts (default 150)")
-    p.add_argument("--length-mm", type=positive_float, default=66.0, help="bundle length (default 66)")
+    p.add_argument("--length-mm", type=positive_float, default=BUNDLE_LENGTH_M * 1e3,
+                   help=f"bundle length (default {BUNDLE_LENGTH_M * 1e3:g})")
     p.add_argument("--preload-n", type=positive_float, default=round(DEFAULT_PRELOAD_N, 3),
                    help=f"bias spring preload (default {DEFAULT_PRELOAD_N:.2f}: 70 MPa on 8 x 150 um)")
     p.add_argument("--spring-n-m", type=positive_float, default=DEFAULT_SPRING_N_M,
                    help=f"bias spring stiffness (default {DEFAULT_SPRING_N_M:g})")
     p.add_argument("--load-kg", type=nonnegative_float, default=0.0, help="hanging load (default 0)")
-    p.add_argument("--ambient-c", type=finite_float, default=21.0, help="ambient temperature (default 21)")
+    p.add_argument("--ambient-c", type=finite_float, default=AMBIENT_C,
+                   help=f"ambient temperature (default {AMBIENT_C:g})")
     p.add_argument("--params", metavar="KEY[,KEY...]",
                    help=f"the parameters to fit (default: all the data determine); valid: {', '.join(PARAMETERS)}")
     p.add_argument("--fix", metavar="KEY[,KEY...]", help="parameters to keep at the preset")
