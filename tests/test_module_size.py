@@ -8,7 +8,6 @@ MAX_LINES = 500
 
 #: Modules still over the limit, being split elsewhere; each is expected to fail until it is.
 OVER_THE_LIMIT = {
-    "sma_mujoco/control/controller.py",
     "sma_mujoco/studies/rollout.py",
 }
 

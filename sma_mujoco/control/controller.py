@@ -12,55 +12,24 @@ Strain is the only feedback (a prosthesis cannot measure wire temperature).
 branch its memory selects (Eq. 4-3…4-8); its memory follows the feedforward
 current it commands (the model of the reference trajectory).
 
-Controller kinds (:data:`KINDS`):
+Controller kinds (:data:`KINDS`; the law, its preheat, release cap and stall-aware
+anti-windup in ``docs/model.md`` §8.2, the discretisation §8.3, the tuning §8.4):
 
-* ``"apid"`` — the default, corrected adaptive PID.  Gains are scheduled by the
-  feedforward current I_IP *and* the branch the feedforward moves along (heating
-  when its memory ascends, cooling when it descends), interpolated (PCHIP) over
-  the ITAE settings of the **local** models identified at warm operating points
-  (PI where the local dead time is negligible, θ/τ < 0.1; PID with a filtered
-  derivative where it is not).  Feedback acts at every current, so it may command
-  0 A when the strain is above the reference.  On top of the law:
-
-  - **preheat**: while the caller says a heating command is expected
-    (``heat_expected``, e.g. the settle phase before a grip), the current is at
-    least the identified preheat current (a steady temperature 15 % of the onset
-    rise below As: never above the transformation onset); a model of the wire's
-    heat-up (τ_th, I_on from Eq. 5-18, identified on cold step tests) boosts
-    a cold wire at I_max until the modelled thermal state reaches the preheat
-    level, then holds it.  Without the flag there is no preheat, so a release
-    ends at 0 A.  Its power is drawn from the plant like any other current.
-  - **release cap**: while the feedforward descends (the reference is falling)
-    and the strain is above the reference, the current is capped at the preheat
-    current — any current above the onset would only slow the cooling the
-    release needs.
-  - **stall-aware anti-windup**: conditional integration (no integration while
-    the output is saturated in the error's direction), and a *stall* detector:
-    when the error stays above ``stall_error`` with the strain rate below
-    ``stall_rate`` while the feedback pushes more than ``stall_margin_a`` above
-    the feedforward, for ``stall_time_s`` (a joint stopped by an object or its
-    stop, a strain beyond reach), the integral is frozen and bled back so that the
-    hold current sits at ``max(I_IP, I_knee)`` (the current where the identified
-    heating branch reaches 95 % of its stroke: more buys almost no strain, only
-    heat) instead of being driven to I_max.  The stall ends when the strain moves
-    again or the error falls below the threshold.
-
-* ``"apid-study"`` — the study's literal a-PID: gains from the *cold* reaction
-  curves (ITAE PID on Smith two-point fits, extrapolated outside the rule's
-  range), scheduled by I_IP over 200–400 mA, feedback switched off (and the
-  integral reset) below 200 mA, no preheat, no stall or release logic.
-* ``"pid"`` — feedforward + fixed-gain PI(D) tuned on the local heating-branch
-  model at one operating point (the middle of the stroke); same preheat, release
-  cap and stall logic as ``apid`` (only the scheduling differs).
+* ``"apid"`` — the default, corrected adaptive PID: gains scheduled (PCHIP, :mod:`.gains`)
+  by the feedforward current *and* its branch over the ITAE settings of the local models
+  identified at warm operating points; preheat, release cap, stall-aware anti-windup.
+* ``"apid-study"`` — the study's literal a-PID: gains from the cold reaction curves,
+  scheduled by I_IP over 200–400 mA, feedback off (integral reset) below 200 mA, no preheat,
+  no stall or release logic.
+* ``"pid"`` — feedforward + fixed-gain PI(D) tuned on the local heating-branch model at the
+  middle of the stroke; the same preheat, release cap and stall logic as ``apid``.
 * ``"ip"`` — inverse-Preisach feedforward alone (open loop), with preheat.
 
-Discretisation at the control rate (default 100 Hz, the study's): integral by
-forward Euler, stored as the integral *term* (bumpless under gain changes);
-derivative on the measurement (no kick on reference steps) with a first-order
-filter Td/N.  Optional seeded Gaussian sensor noise (one independent stream per
-bundle) and a 4th-order Butterworth low-pass on the measured strain.  Calls
-between control instants return the held output (zero-order hold).  The hot path
-is one numba kernel over preallocated arrays: no per-call allocation.
+At the control rate (default 100 Hz, the study's): forward-Euler integral stored as the
+integral term (bumpless), derivative on the measurement with a Td/N filter, optional seeded
+Gaussian sensor noise (one stream per bundle) and a 4th-order Butterworth low-pass; calls
+between control instants return the held output.  The hot path is one numba kernel over
+preallocated arrays: no per-call allocation.
 """
 from __future__ import annotations
 
@@ -68,9 +37,9 @@ import math
 
 import numpy as np
 from numba import njit
-from scipy.interpolate import PchipInterpolator
-from scipy.signal import butter, sosfilt_zi
 
+from sma_mujoco.control import gains as schedule
+from sma_mujoco.control.gains import GAIN_TAB_STEP_A
 from sma_mujoco.control.identify.artifact import Identification
 from sma_mujoco.control.identify.fit import FEEDBACK_MIN_MA, KP_FULL_RANGE_ERROR, NOMINAL_RATE_HZ, gain_tables
 from sma_mujoco.control.kinds import KINDS
@@ -78,7 +47,6 @@ from sma_mujoco.control.options import ControllerOptions
 from sma_mujoco.wire import preisach as _pz
 
 DERIVATIVE_FILTER_N = 10.0
-GAIN_TAB_STEP_A = 1e-3       # 1 mA tabulation of the gain splines
 NOISE_BLOCK = 1024           # noise samples pre-drawn per bundle between refills
 RATE_FILTER_S = 0.1          # time constant of the strain-rate estimate (stall detector)
 # A call up to this fraction of the control period before the next instant is on time.  The
@@ -338,28 +306,14 @@ class Controller:
             p[_FBMIN] = FEEDBACK_MIN_MA / 1000.0 if kind == "apid-study" else 0.0
             g = m.gains if o.rate_hz == NOMINAL_RATE_HZ else gain_tables(m, o.rate_hz)
             kp_max = i_max / KP_FULL_RANGE_ERROR  # A per unit strain
-            rows = (g.apid.heating, g.apid.cooling) if kind == "apid" else (g.apid_study,) * 2
             branch_tabs = []
-            for br, r in enumerate(rows):
-                ia = np.array([x.current_ma for x in r], float) / 1000.0
-                kp = np.minimum(np.array([x.kp for x in r], float) * 100.0, kp_max if kind != "apid-study" else np.inf)
-                ti = np.array([x.ti_s for x in r], float)
-                td = np.array([x.td_s for x in r], float)
-                tau = np.array([x.model_tau_s or 0.0 for x in r], float)
-                kk = np.array([x.model_K or 0.0 for x in r], float) / 100.0  # %/A → strain per A
-                grid = np.linspace(ia[0], ia[-1], int(round((ia[-1] - ia[0]) / GAIN_TAB_STEP_A)) + 1)
-                branch_tabs.append([np.ascontiguousarray(PchipInterpolator(ia, v, extrapolate=False)(grid))
-                                    for v in (kp, ti, td, tau, kk)])
-                p[_TABLO0 + br] = float(ia[0])
+            for br, rows in enumerate(schedule.branch_rows(g, kind)):
+                p[_TABLO0 + br], tab = schedule.tabulate_branch(rows, kp_max if kind != "apid-study" else np.inf)
+                branch_tabs.append(tab)
             tabs.append(branch_tabs)
             fixed = g.pid
             p[[_KP, _TI, _TD]] = (min(fixed.kp * 100.0, kp_max), fixed.ti_s, fixed.td_s)
-        self._gain_len = np.array([[t[0].size for t in bt] for bt in tabs], dtype=np.int64)
-        self._gain_tab = np.zeros((B, 2, 5, int(self._gain_len.max())))
-        for b, bt in enumerate(tabs):
-            for br, t in enumerate(bt):
-                for j in range(5):
-                    self._gain_tab[b, br, j, : t[j].size] = t[j]
+        self._gain_tab, self._gain_len = schedule.pack(tabs)
         self._preheat_on = bool(o.preheat and kind != "apid-study")
         self._prm[:, _THETAPRE] = (self._prm[:, _IPRE] / self._prm[:, _ION]) ** 2  # preheat's thermal state
         self._law_prm = np.array([o.stall_error, o.stall_rate, o.stall_margin_a, o.stall_time_s, o.reference_tau_s])
@@ -390,6 +344,8 @@ class Controller:
         self._out = np.zeros(B)
         self._noise = np.zeros((B, NOISE_BLOCK if o.noise_std > 0 else 1))
         if o.filter_cutoff_hz is not None:
+            from scipy.signal import butter, sosfilt_zi  # optional feature; scipy.signal costs ~0.6 s to import
+
             self._sos = np.ascontiguousarray(butter(4, o.filter_cutoff_hz, fs=o.rate_hz, output="sos"))
             self._zi_unit = np.ascontiguousarray(sosfilt_zi(self._sos))
         else:
