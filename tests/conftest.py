@@ -38,7 +38,7 @@ def passive_finger_model():
 def bundle_identifications():
     """The shipped controller models of the default design's three bundles."""
     from sma_mujoco import finger
-    from sma_mujoco.control.artifacts import load_bundle_identifications
+    from sma_mujoco.studies.artifacts import load_bundle_identifications
 
     return load_bundle_identifications(finger.FingerParams())
 

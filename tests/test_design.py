@@ -124,7 +124,7 @@ def test_the_design_module_constants_are_the_models():
 
 
 def test_identifications_of_the_study_design_are_the_shipped_bundles(tmp_path):
-    from sma_mujoco.control import artifacts
+    from sma_mujoco.studies import artifacts
     from sma_mujoco.studies import identifications as ids
 
     s = fd.study_design()

@@ -7,11 +7,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MAX_LINES = 500
 
 #: Modules still over the limit, being split elsewhere; each is expected to fail until it is.
-OVER_THE_LIMIT = {
-    "sma_mujoco/control/controller.py",
-    "sma_mujoco/control/experiments.py",
-    "sma_mujoco/control/identify.py",
-}
+OVER_THE_LIMIT: set[str] = set()
 
 
 def _modules() -> list[str]:

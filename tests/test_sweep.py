@@ -10,8 +10,7 @@ from pathlib import Path
 import pytest
 
 from sma_mujoco import cli
-from sma_mujoco.control import artifacts
-from sma_mujoco.studies import sweep
+from sma_mujoco.studies import artifacts, sweep
 
 SHORT = """
 [sweep]

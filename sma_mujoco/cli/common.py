@@ -24,8 +24,8 @@ def bundle_identifications(params) -> list:
     """The controller models of a finger's bundles for a command: shipped, or cached under
     ``runs/controllers/``, or identified there now (with a progress bar; a few minutes each, once)."""
     # heavy: scipy/numba (the identification), deferred so that --help is instant
-    from sma_mujoco.control import artifacts
     from sma_mujoco.control import identify as idf
+    from sma_mujoco.studies import artifacts
 
     missing = artifacts.missing_identifications(params, artifacts.CACHE_DIR)
     if not missing:
@@ -46,7 +46,7 @@ def design_identifications(design) -> list:
     """The controller models of a design's bundles for a command (``studies.identifications``): shipped,
     or cached under ``runs/controllers/``, or identified there now with progress (once)."""
     # heavy: scipy/numba (the identification), deferred so that --help is instant
-    from sma_mujoco.control import artifacts
+    from sma_mujoco.studies import artifacts
     from sma_mujoco.studies.identifications import identifications_for
 
     return identifications_for(design, artifacts.CACHE_DIR, progress=say,

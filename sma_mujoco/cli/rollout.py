@@ -53,7 +53,7 @@ def cmd_rollout(args) -> int:
     design = finger_design(args)
     controller = args.controller or design.controller
     # heavy: MuJoCo/numba/scipy, deferred so --help is instant
-    from sma_mujoco.control import controller as ctl
+    from sma_mujoco.control import options as ctl
     from sma_mujoco.studies.rollout import case_paths, format_table, run_many
     from sma_mujoco.tasks.finger_grip import MAX_INIT_NOISE_DEG
 

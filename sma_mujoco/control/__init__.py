@@ -3,18 +3,18 @@
 Data flow, one module per stage:
 
 * :mod:`.identify`    — run the FOD protocol, the warm local step tests and the cold
-  reaction curves on a plant (the simulated test bed), build the current→strain
-  Everett table with the project's single Preisach implementation, fit the local
-  and cold FOPTD models and the heat-up model, and save / load the versioned
-  artifact (:class:`~.identify.Identification`);
+  reaction curves on a plant (the simulated test bed; :mod:`.identify.protocol`), build
+  the current→strain Everett table with the project's single Preisach implementation,
+  fit the local and cold FOPTD models, the heat-up model and the gains
+  (:mod:`.identify.fit`), and save / load the typed, versioned artifact
+  (:class:`~.identify.artifact.Identification`);
 * :mod:`.itae`        — the published ITAE load-disturbance PI/PID rule set;
+* :mod:`.options`     — the controller's settings (:class:`~.options.ControllerOptions`), checked once;
 * :mod:`.controller`  — the one control law: inverse-Preisach feedforward +
   scheduled PI(D) with preheat, release cap and stall-aware anti-windup, compiled
   and batched (:class:`~.controller.Controller`); kinds ``apid`` (default),
   ``apid-study`` (the study's literal rule), ``pid``, ``ip``;
-* :mod:`.experiments` — the study's control experiments CV1–CV6 (Table 6-3);
-* :mod:`.artifacts`   — the finger bundles' artifacts: where each one is (shipped, or
-  a sweep's own), loading them, identifying a missing one.
+* :mod:`.experiments` — the study's control experiments CV1–CV6 (Table 6-3).
 
 The controllers see only what a prosthesis could measure: bundle strain and the
 commanded current.  Plant internals are never read.
@@ -27,7 +27,7 @@ from sma_mujoco.control.kinds import KINDS
 #: Name → the module that defines it (``controller`` and ``identify`` import scipy and numba).
 _API = {
     "Controller": "sma_mujoco.control.controller",
-    "ControllerOptions": "sma_mujoco.control.controller",
+    "ControllerOptions": "sma_mujoco.control.options",
     "Identification": "sma_mujoco.control.identify",
     "PlantMismatchWarning": "sma_mujoco.control.identify",
     "default_identification_path": "sma_mujoco.control.identify",
@@ -37,7 +37,7 @@ _API = {
     "itae_disturbance_pid": "sma_mujoco.control.itae",
     "tune_local": "sma_mujoco.control.itae",
 }
-_SUBMODULES = ("artifacts", "controller", "experiments", "identify", "itae", "kinds")
+_SUBMODULES = ("controller", "experiments", "identify", "itae", "kinds", "options")
 
 __all__ = ["KINDS", "Controller", "Identification", "ControllerOptions", "PIDGains", "PlantMismatchWarning",
            "default_identification_path", "itae_disturbance_pi", "itae_disturbance_pid", "load_identification", "tune_local"]

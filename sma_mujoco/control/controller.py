@@ -1,7 +1,7 @@
 """The strain control law for SMA bundles: inverse-Preisach feedforward + scheduled PI(D).
 
 One implementation, compiled and batched: :class:`Controller` runs B bundles,
-each with its own identified model (:class:`~.identify.Identification`), in one
+each with its own identified model (:class:`~.identify.artifact.Identification`), in one
 numba call per control instant; a single bundle is the batch of one
 (:meth:`Controller.for_bundle`).  The control law (``docs/model.md`` §8)::
 
@@ -12,78 +12,41 @@ Strain is the only feedback (a prosthesis cannot measure wire temperature).
 branch its memory selects (Eq. 4-3…4-8); its memory follows the feedforward
 current it commands (the model of the reference trajectory).
 
-Controller kinds (:data:`KINDS`):
+Controller kinds (:data:`KINDS`; the law, its preheat, release cap and stall-aware
+anti-windup in ``docs/model.md`` §8.2, the discretisation §8.3, the tuning §8.4):
 
-* ``"apid"`` — the default, corrected adaptive PID.  Gains are scheduled by the
-  feedforward current I_IP *and* the branch the feedforward moves along (heating
-  when its memory ascends, cooling when it descends), interpolated (PCHIP) over
-  the ITAE settings of the **local** models identified at warm operating points
-  (PI where the local dead time is negligible, θ/τ < 0.1; PID with a filtered
-  derivative where it is not).  Feedback acts at every current, so it may command
-  0 A when the strain is above the reference.  On top of the law:
-
-  - **preheat**: while the caller says a heating command is expected
-    (``heat_expected``, e.g. the settle phase before a grip), the current is at
-    least the identified preheat current (a steady temperature 15 % of the onset
-    rise below As: never above the transformation onset); a model of the wire's
-    heat-up (τ_th, I_on from Eq. 5-18, identified on cold step tests) boosts
-    a cold wire at I_max until the modelled thermal state reaches the preheat
-    level, then holds it.  Without the flag there is no preheat, so a release
-    ends at 0 A.  Its power is drawn from the plant like any other current.
-  - **release cap**: while the feedforward descends (the reference is falling)
-    and the strain is above the reference, the current is capped at the preheat
-    current — any current above the onset would only slow the cooling the
-    release needs.
-  - **stall-aware anti-windup**: conditional integration (no integration while
-    the output is saturated in the error's direction), and a *stall* detector:
-    when the error stays above ``stall_error`` with the strain rate below
-    ``stall_rate`` while the feedback pushes more than ``stall_margin_a`` above
-    the feedforward, for ``stall_time_s`` (a joint stopped by an object or its
-    stop, a strain beyond reach), the integral is frozen and bled back so that the
-    hold current sits at ``max(I_IP, I_knee)`` (the current where the identified
-    heating branch reaches 95 % of its stroke: more buys almost no strain, only
-    heat) instead of being driven to I_max.  The stall ends when the strain moves
-    again or the error falls below the threshold.
-
-* ``"apid-study"`` — the study's literal a-PID: gains from the *cold* reaction
-  curves (ITAE PID on Smith two-point fits, extrapolated outside the rule's
-  range), scheduled by I_IP over 200–400 mA, feedback switched off (and the
-  integral reset) below 200 mA, no preheat, no stall or release logic.
-* ``"pid"`` — feedforward + fixed-gain PI(D) tuned on the local heating-branch
-  model at one operating point (the middle of the stroke); same preheat, release
-  cap and stall logic as ``apid`` (only the scheduling differs).
+* ``"apid"`` — the default, corrected adaptive PID: gains scheduled (PCHIP, :mod:`.gains`)
+  by the feedforward current *and* its branch over the ITAE settings of the local models
+  identified at warm operating points; preheat, release cap, stall-aware anti-windup.
+* ``"apid-study"`` — the study's literal a-PID: gains from the cold reaction curves,
+  scheduled by I_IP over 200–400 mA, feedback off (integral reset) below 200 mA, no preheat,
+  no stall or release logic.
+* ``"pid"`` — feedforward + fixed-gain PI(D) tuned on the local heating-branch model at the
+  middle of the stroke; the same preheat, release cap and stall logic as ``apid``.
 * ``"ip"`` — inverse-Preisach feedforward alone (open loop), with preheat.
 
-Discretisation at the control rate (default 100 Hz, the study's): integral by
-forward Euler, stored as the integral *term* (bumpless under gain changes);
-derivative on the measurement (no kick on reference steps) with a first-order
-filter Td/N.  Optional seeded Gaussian sensor noise (one independent stream per
-bundle) and a 4th-order Butterworth low-pass on the measured strain.  Calls
-between control instants return the held output (zero-order hold).  The hot path
-is one numba kernel over preallocated arrays: no per-call allocation.
+At the control rate (default 100 Hz, the study's): forward-Euler integral stored as the
+integral term (bumpless), derivative on the measurement with a Td/N filter, optional seeded
+Gaussian sensor noise (one stream per bundle) and a 4th-order Butterworth low-pass; calls
+between control instants return the held output.  The hot path is one numba kernel over
+preallocated arrays: no per-call allocation.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy.interpolate import PchipInterpolator
-from scipy.signal import butter, sosfilt_zi
 
-from sma_mujoco.control.identify import (
-    FEEDBACK_MIN_MA,
-    KP_FULL_RANGE_ERROR,
-    NOMINAL_RATE_HZ,
-    Identification,
-    gain_tables,
-)
-from sma_mujoco.control.kinds import KINDS, MAX_SEED
+from sma_mujoco.control import gains as schedule
+from sma_mujoco.control.gains import GAIN_TAB_STEP_A
+from sma_mujoco.control.identify.artifact import Identification
+from sma_mujoco.control.identify.fit import FEEDBACK_MIN_MA, KP_FULL_RANGE_ERROR, NOMINAL_RATE_HZ, gain_tables
+from sma_mujoco.control.kinds import KINDS
+from sma_mujoco.control.options import ControllerOptions
 from sma_mujoco.wire import preisach as _pz
 
 DERIVATIVE_FILTER_N = 10.0
-GAIN_TAB_STEP_A = 1e-3       # 1 mA tabulation of the gain splines
 NOISE_BLOCK = 1024           # noise samples pre-drawn per bundle between refills
 RATE_FILTER_S = 0.1          # time constant of the strain-rate estimate (stall detector)
 # A call up to this fraction of the control period before the next instant is on time.  The
@@ -99,62 +62,6 @@ assert set(_KIND_CODE) == set(KINDS)
 # columns of the per-bundle parameter array
 (_LO, _DU, _OFFSET, _EPS, _IMAX, _ION, _IPRE, _THETAPRE, _TAUTH, _KNEE, _FBMIN, _TABLO0, _TABLO1, _KP, _TI, _TD,
  _NPRM) = range(17)
-
-
-#: Largest sensor noise [strain fraction]: 5 % strain, more than any NiTi wire's whole stroke
-#: (ε_L = 3.68 %, docs/model.md §1.1); a larger one is a unit mistake (percent for a fraction).
-MAX_NOISE_STD = 0.05
-
-
-def _finite(name: str, value, lo: float | None = None, hi: float | None = None, strict: bool = False) -> None:
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"ControllerOptions.{name} must be a finite number, got {value!r}")
-    if lo is not None and (v <= lo if strict else v < lo):
-        raise ValueError(f"ControllerOptions.{name} must be {'>' if strict else '≥'} {lo:g}, got {value!r}")
-    if hi is not None and v > hi:
-        raise ValueError(f"ControllerOptions.{name} must be ≤ {hi:g}, got {value!r}")
-
-
-@dataclass(frozen=True)
-class ControllerOptions:
-    """Settings of a controller (defaults: the study's 100 Hz, no noise, no filter, preheat on).
-
-    ``i_max_a`` defaults to the model's grid top (the wire's max safe current).
-    ``noise_std`` is the sensor noise (strain fraction; 1e-4 = 0.01 % strain).
-    The stall detector's thresholds: ``stall_error`` (strain fraction),
-    ``stall_rate`` (strain fraction per s), ``stall_margin_a`` (feedback above the
-    feedforward), ``stall_time_s`` (how long before it acts).
-    """
-
-    rate_hz: float = 100.0
-    i_max_a: float | None = None
-    noise_std: float = 0.0
-    seed: int = 0
-    filter_cutoff_hz: float | None = None
-    preheat: bool = True
-    stall_error: float = 5e-4
-    stall_rate: float = 5e-4
-    stall_margin_a: float = 0.04
-    stall_time_s: float = 0.3
-    reference_tau_s: float = 0.0
-    lead: bool = True
-
-    def __post_init__(self) -> None:
-        _finite("rate_hz", self.rate_hz, 0.0, strict=True)
-        if self.i_max_a is not None:
-            _finite("i_max_a", self.i_max_a, 0.0, strict=True)
-        _finite("noise_std", self.noise_std, 0.0, hi=MAX_NOISE_STD)
-        if (isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer))
-                or not 0 <= self.seed <= MAX_SEED):
-            raise ValueError(f"ControllerOptions.seed must be an integer in 0..{MAX_SEED}, got {self.seed!r}")
-        if self.filter_cutoff_hz is not None:
-            _finite("filter_cutoff_hz", self.filter_cutoff_hz, 0.0, strict=True)
-            if not self.filter_cutoff_hz < self.rate_hz / 2:
-                raise ValueError(f"ControllerOptions.filter_cutoff_hz must be below rate_hz/2 = {self.rate_hz / 2:g}, "
-                                 f"got {self.filter_cutoff_hz!r}")
-        for key in ("stall_error", "stall_rate", "stall_margin_a", "stall_time_s", "reference_tau_s"):
-            _finite(key, getattr(self, key), 0.0)
 
 
 # ----------------------------------------------------------------------------- kernels
@@ -316,6 +223,33 @@ def _control_step(kind, preheat_on, lead_on, ref, meas_in, heat_expected, everet
         counters[0] = k_noise + 1
 
 
+@njit(cache=True)
+def _instant(t, ref_in, meas_in_src, heat_in, clock, due_tol, kind, preheat_on, lead_on, ref, meas_in, heat_expected,
+             everett, prm, gain_tab, gain_len, s, cum, n, s_base, cum_base, ref_m, integ, dterm, prev_meas, rate,
+             stall_t, stalled, theta, first, noise, noise_std, sos, zi, zi_unit, counters, law_prm, dt, n_filt,
+             tab_step, meas, i_ff, out):
+    """One call of the controller at time ``t``: the zero-order hold, the inputs, :func:`_control_step`.
+
+    ``clock[0]``: the next control instant (−inf: none yet; ``Controller._due``'s arithmetic).
+    Returns 0 when the instant is not due (``out`` holds the last command), 1 when ``out`` is new,
+    2 when the noise block is used up (nothing changed: the caller refills it and calls again).
+    """
+    t_next = clock[0]
+    if t + due_tol * dt < t_next:
+        return 0
+    if noise_std > 0.0 and counters[0] >= noise.shape[1]:
+        return 2
+    clock[0] = (t if t_next == -math.inf else max(t_next, t - dt)) + dt
+    for b in range(ref.shape[0]):
+        ref[b] = ref_in[b]
+        meas_in[b] = meas_in_src[b]
+        heat_expected[b] = heat_in[b]
+    _control_step(kind, preheat_on, lead_on, ref, meas_in, heat_expected, everett, prm, gain_tab, gain_len, s, cum,
+                  n, s_base, cum_base, ref_m, integ, dterm, prev_meas, rate, stall_t, stalled, theta, first, noise,
+                  noise_std, sos, zi, zi_unit, counters, law_prm, dt, n_filt, tab_step, meas, i_ff, out)
+    return 1
+
+
 # ----------------------------------------------------------------------------- the controller
 class Controller:
     """B bundles with their own identified models, one compiled call per control instant.
@@ -372,28 +306,14 @@ class Controller:
             p[_FBMIN] = FEEDBACK_MIN_MA / 1000.0 if kind == "apid-study" else 0.0
             g = m.gains if o.rate_hz == NOMINAL_RATE_HZ else gain_tables(m, o.rate_hz)
             kp_max = i_max / KP_FULL_RANGE_ERROR  # A per unit strain
-            rows = (g["apid"]["heating"], g["apid"]["cooling"]) if kind == "apid" else (g["apid-study"],) * 2
             branch_tabs = []
-            for br, r in enumerate(rows):
-                ia = np.array([x["current_ma"] for x in r], float) / 1000.0
-                kp = np.minimum(np.array([x["kp"] for x in r], float) * 100.0, kp_max if kind != "apid-study" else np.inf)
-                ti = np.array([x["ti_s"] for x in r], float)
-                td = np.array([x["td_s"] for x in r], float)
-                tau = np.array([x.get("model_tau_s", 0.0) for x in r], float)
-                kk = np.array([x.get("model_K", 0.0) for x in r], float) / 100.0  # %/A → strain per A
-                grid = np.linspace(ia[0], ia[-1], int(round((ia[-1] - ia[0]) / GAIN_TAB_STEP_A)) + 1)
-                branch_tabs.append([np.ascontiguousarray(PchipInterpolator(ia, v, extrapolate=False)(grid))
-                                    for v in (kp, ti, td, tau, kk)])
-                p[_TABLO0 + br] = float(ia[0])
+            for br, rows in enumerate(schedule.branch_rows(g, kind)):
+                p[_TABLO0 + br], tab = schedule.tabulate_branch(rows, kp_max if kind != "apid-study" else np.inf)
+                branch_tabs.append(tab)
             tabs.append(branch_tabs)
-            fixed = g["pid"]
-            p[[_KP, _TI, _TD]] = (min(fixed["kp"] * 100.0, kp_max), fixed["ti_s"], fixed["td_s"])
-        self._gain_len = np.array([[t[0].size for t in bt] for bt in tabs], dtype=np.int64)
-        self._gain_tab = np.zeros((B, 2, 5, int(self._gain_len.max())))
-        for b, bt in enumerate(tabs):
-            for br, t in enumerate(bt):
-                for j in range(5):
-                    self._gain_tab[b, br, j, : t[j].size] = t[j]
+            fixed = g.pid
+            p[[_KP, _TI, _TD]] = (min(fixed.kp * 100.0, kp_max), fixed.ti_s, fixed.td_s)
+        self._gain_tab, self._gain_len = schedule.pack(tabs)
         self._preheat_on = bool(o.preheat and kind != "apid-study")
         self._prm[:, _THETAPRE] = (self._prm[:, _IPRE] / self._prm[:, _ION]) ** 2  # preheat's thermal state
         self._law_prm = np.array([o.stall_error, o.stall_rate, o.stall_margin_a, o.stall_time_s, o.reference_tau_s])
@@ -424,6 +344,8 @@ class Controller:
         self._out = np.zeros(B)
         self._noise = np.zeros((B, NOISE_BLOCK if o.noise_std > 0 else 1))
         if o.filter_cutoff_hz is not None:
+            from scipy.signal import butter, sosfilt_zi  # optional feature; scipy.signal costs ~0.6 s to import
+
             self._sos = np.ascontiguousarray(butter(4, o.filter_cutoff_hz, fs=o.rate_hz, output="sos"))
             self._zi_unit = np.ascontiguousarray(sosfilt_zi(self._sos))
         else:
@@ -460,7 +382,9 @@ class Controller:
         self._stalled[:] = False
         self._first[:] = True
         self._heat[:] = False
-        self._t_next = -math.inf
+        if not hasattr(self, "_clock"):  # the next control instant (_due, _instant): one array for the
+            self._clock = np.empty(1)     # controller's life, so that what instant_args() bound stays its own
+        self._clock[0] = -math.inf
         # one independent, reproducible stream per bundle
         self._rngs = [np.random.default_rng([self.options.seed, k]) for k in self._streams]
         self._counters[:] = (self._noise.shape[1], 0)  # noise block used up: refill on the first noisy call
@@ -509,24 +433,43 @@ class Controller:
 
     # -- the control instant -------------------------------------------------
     def _due(self, t: float) -> bool:
-        """Zero-order hold at the control rate: True once per period (``DUE_TOLERANCE``)."""
-        if t + DUE_TOLERANCE * self.dt < self._t_next:
+        """Zero-order hold at the control rate: True once per period (``DUE_TOLERANCE``); the
+        arithmetic of the compiled :func:`_instant`."""
+        t_next = self._clock[0]
+        if t + DUE_TOLERANCE * self.dt < t_next:
             return False
-        self._t_next = (t if self._t_next == -math.inf else max(self._t_next, t - self.dt)) + self.dt
+        self._clock[0] = (t if t_next == -math.inf else max(t_next, t - self.dt)) + self.dt
         return True
 
+    def refill_noise(self) -> None:
+        """The next block of sensor noise, one stream per bundle (when :func:`_instant` asks for it)."""
+        for b, rng in enumerate(self._rngs):
+            rng.standard_normal(out=self._noise[b])
+        self._counters[0] = 0
+
+    def instant_args(self) -> tuple:
+        """``(clock, DUE_TOLERANCE, *kernel arguments)``: what :func:`_instant` takes after its
+        inputs, bound once (the simulation loop's compiled control period calls it with them)."""
+        return (self._clock, DUE_TOLERANCE, *self._args)
+
     def __call__(self, t: float, strain_ref, strain_measured, heat_expected=None) -> np.ndarray:
-        if not self._due(t):
-            return self._out
-        self._ref[:] = strain_ref
-        self._meas_in[:] = strain_measured
-        if heat_expected is None:
-            self._heat[:] = False
-        else:
-            self._heat[:] = heat_expected
-        if self._noisy and self._counters[0] >= self._noise.shape[1]:
-            for b, rng in enumerate(self._rngs):
-                rng.standard_normal(out=self._noise[b])
-            self._counters[0] = 0
-        _control_step(*self._args)
+        ref, meas, heat = strain_ref, strain_measured, heat_expected
+        if not (_is_row(ref, self.batch, np.float64) and _is_row(meas, self.batch, np.float64)
+                and _is_row(heat, self.batch, np.bool_)):
+            # scalars, lists, other dtypes: broadcast into the input buffers (the kernel copies them onto themselves)
+            if t + DUE_TOLERANCE * self.dt < self._clock[0]:
+                return self._out  # held: the inputs are not read
+            self._ref[:] = ref
+            self._meas_in[:] = meas
+            self._heat[:] = False if heat is None else heat
+            ref, meas, heat = self._ref, self._meas_in, self._heat
+        args = self.instant_args()
+        if _instant(float(t), ref, meas, heat, *args) == 2:
+            self.refill_noise()
+            _instant(float(t), ref, meas, heat, *args)
         return self._out
+
+
+def _is_row(a, n: int, dtype) -> bool:
+    """``a`` is a 1-D array of ``n`` values of ``dtype`` (what the compiled instant reads as it is)."""
+    return type(a) is np.ndarray and a.dtype == dtype and a.shape == (n,)

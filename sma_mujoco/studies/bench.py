@@ -39,11 +39,11 @@ from mujoco import rollout as mj_rollout
 from numba import njit
 
 from sma_mujoco import finger
-from sma_mujoco.control import Controller, artifacts
+from sma_mujoco.control import Controller
 from sma_mujoco.finger.model import set_bias_springs
 from sma_mujoco.io import jsonable
 from sma_mujoco.sim.batch import check_threads
-from sma_mujoco.studies import parallel, rollout
+from sma_mujoco.studies import artifacts, parallel, rollout
 from sma_mujoco.tasks import finger_grip
 from sma_mujoco.wire import preisach
 from sma_mujoco.wire.materials import FLEXINOL_150UM

@@ -2,7 +2,7 @@
 
 Two kinds of artifact serve a design's bundles (``docs/model.md`` §7.6, §15.3):
 
-* **per bundle** (``control.artifacts``): one identification per (joint, wire count, wire)
+* **per bundle** (``studies.artifacts``): one identification per (joint, wire count, wire)
   on ``artifacts.bundle_rig`` — the shipped ones of the study's 15/18/45 finger in
   ``sma_mujoco/data/``, others cached under a command's ``runs/controllers/`` or a sweep's
   ``OUT/identifications/``;
@@ -32,9 +32,9 @@ from pathlib import Path
 from typing import Callable
 
 from sma_mujoco.constants import BUNDLE_LENGTH_M, JOINTS
-from sma_mujoco.control import artifacts
 from sma_mujoco.finger.design import Design, parse_cooling_label
 from sma_mujoco.resources import data_dir
+from sma_mujoco.studies import artifacts
 from sma_mujoco.wire.materials import FLEXINOL_150UM, WireMaterial
 
 REFERENCE_WIRES = 45     # the wire count the explorer identifies its bundle models at

@@ -39,7 +39,7 @@ from typing import Callable
 import numpy as np
 
 from sma_mujoco import finger, sim
-from sma_mujoco.control.artifacts import load_bundle_identifications
+from sma_mujoco.studies.artifacts import load_bundle_identifications
 from sma_mujoco.control.controller import Controller
 from sma_mujoco.finger import trajectories
 from sma_mujoco.sim.batch import run_batch
@@ -182,7 +182,7 @@ def cached(params: finger.FingerParams = finger.FingerParams(), identifications=
     decides the preheated formation); part of the cache key."""
     key = json.dumps(dataclasses.asdict(params), sort_keys=True, default=str)
     if identifications is not None:
-        key += json.dumps([[m.created, m.plant, m.heatup] for m in identifications], sort_keys=True, default=str)
+        key += json.dumps([[m.created, m.plant, m.heatup.as_dict()] for m in identifications], sort_keys=True, default=str)
     if key not in _CACHE:
         _CACHE[key] = limits(params, identifications, threads=threads)  # threads change no result
     return _CACHE[key]

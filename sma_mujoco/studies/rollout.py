@@ -20,19 +20,18 @@ from typing import Callable, Iterable
 
 import mujoco
 import numpy as np
-from numba import njit
 
 from sma_mujoco import finger, interrupts, sim
 from sma_mujoco.bundle.readout import check_clamps
 from sma_mujoco.control import controller as ctl
-from sma_mujoco.control.artifacts import load_bundle_identifications
 from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.finger import trajectories
 from sma_mujoco.sim.batch import run_batch
 from sma_mujoco.sim.grip import OPEN_TOL_DEG, GripTrace, summarize
-from sma_mujoco.sim.loop import input_row_bytes
+from sma_mujoco.sim.loop import OpenAfter, input_row_bytes
 from sma_mujoco.sim.trace import Layout, Trace, check_fits
 from sma_mujoco.studies import limits
+from sma_mujoco.studies.artifacts import load_bundle_identifications
 from sma_mujoco.tasks import finger_grip
 from sma_mujoco.viz import render, replay
 from sma_mujoco.wire.materials import WireMaterial
@@ -42,25 +41,7 @@ CONTROLLERS = KINDS
 
 # ----------------------------------------------------------------------------- the loop
 RELEASE_TAIL_S = 10.0   # how long a rollout goes on after the reference release, to measure the release lag
-
-
-class _OpenAfter:
-    """The rollout's early stop: from ``first_row`` on, every joint within ``tol_rad`` of open."""
-
-    def __init__(self, first_row: int, tol_rad: float):
-        self.first_row = first_row
-        self.tol_rad = tol_rad
-
-    def __call__(self, row: int, trace: Trace) -> bool:
-        return row >= self.first_row and _all_open(trace.q_rad, row, self.tol_rad)
-
-
-@njit(cache=True)
-def _all_open(q, row, tol):
-    for j in range(q.shape[1]):
-        if abs(q[row, j]) > tol:
-            return False
-    return True
+_OpenAfter = OpenAfter   # the rollout's early stop under its former name (the sweep's batched cycles use it)
 
 
 def control_instants(env, release_tail_s: float = RELEASE_TAIL_S) -> tuple[np.ndarray, float, int, int]:
@@ -93,7 +74,7 @@ def simulate(env, policy, *, release_tail_s: float = RELEASE_TAIL_S, per_physics
     hold = n_sub if per_physics_step else 1
     if hold > 1:
         strain_ref, heat = np.repeat(strain_ref, hold, axis=0), np.repeat(heat, hold, axis=0)
-    opened = _OpenAfter(n_cycle * hold, math.radians(OPEN_TOL_DEG))
+    opened = OpenAfter(n_cycle * hold, math.radians(OPEN_TOL_DEG))
     return sim.run(sim.finger_plant(env.physics), policy, t_ctrl.size * hold, substeps=n_sub // hold, hold=hold,
                    strain_ref=strain_ref, heat_expected=heat, hook=hook, validate=env.task.check_action,
                    stop=opened if stop is None else (lambda row, trace: opened(row, trace) or stop(row, trace)))
@@ -280,7 +261,7 @@ def run_episodes(cases: list[tuple[str, str]], controller: str = "apid", *, seed
             steps.append(t_ctrl.size)
             refs.append(np.ascontiguousarray(ref.strains))
             heats.append(np.ascontiguousarray(ref.heat_expected))
-            stops.append(_OpenAfter(n_cycle, math.radians(OPEN_TOL_DEG)))
+            stops.append(OpenAfter(n_cycle, math.radians(OPEN_TOL_DEG)))
             starts.append(float(env.physics.data.time))
         nb = len(identifications)
         policy = ctl.Controller(identifications * len(members), controller, options or ctl.ControllerOptions(seed=seed),

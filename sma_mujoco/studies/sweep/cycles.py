@@ -39,11 +39,10 @@ import numpy as np
 
 from sma_mujoco import sim
 from sma_mujoco.bundle.readout import check_clamps
-from sma_mujoco.control import artifacts
 from sma_mujoco.control import controller as ctl
 from sma_mujoco.io import jsonable
 from sma_mujoco.sim.batch import layout_key, run_batch
-from sma_mujoco.studies import parallel, rollout
+from sma_mujoco.studies import artifacts, parallel, rollout
 from sma_mujoco.studies.sweep.cases import resolve
 
 # ----------------------------------------------------------------------------- one case

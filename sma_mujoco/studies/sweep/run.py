@@ -11,7 +11,7 @@ process, or — with more than one worker or on Ray (more than one machine) — 
 batch a task of a :class:`sma_mujoco.studies.parallel.Pool`, so that every worker
 process steps a batch of its share.  A bundle with neither a shipped nor a cached
 controller model is identified once, first in the queue, into ``OUT/identifications/``
-(:mod:`sma_mujoco.control.artifacts`); the cases that do not need it run beside it
+(:mod:`sma_mujoco.studies.artifacts`); the cases that do not need it run beside it
 (after it, in this process), those that do follow it.
 """
 from __future__ import annotations
@@ -25,9 +25,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from sma_mujoco.control import artifacts
 from sma_mujoco.sim.batch import check_threads, default_threads
-from sma_mujoco.studies import parallel
+from sma_mujoco.studies import artifacts, parallel
 from sma_mujoco.studies.sweep.cases import case_label, expand, resolve
 from sma_mujoco.studies.sweep.cycles import BATCH_CASES, run_case, run_cases
 from sma_mujoco.studies.sweep.config import CASE_TABLES, ConfigError, SweepConfig
