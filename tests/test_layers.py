@@ -65,10 +65,8 @@ def _cycles(graph) -> list[list[str]]:
     return cycles
 
 
-#: The one known cycle, to be removed (with the contract's ignore_imports): sim.loop runs the compiled
-#: control period of sim.closed, which reads the loop's sample kernel; the period belongs with the
-#: controller.  Any other cycle fails, and so does this list once the cycle is gone.
-KNOWN_CYCLES = [["sma_mujoco.sim.closed", "sma_mujoco.sim.loop"]]
+#: No cycle is known: any cycle fails.
+KNOWN_CYCLES: list[list[str]] = []
 
 
 def test_the_package_has_no_import_cycle():

@@ -36,7 +36,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from sma_mujoco.control import gains as schedule
 from sma_mujoco.control.gains import GAIN_TAB_STEP_A
@@ -44,211 +43,18 @@ from sma_mujoco.control.identify.artifact import Identification
 from sma_mujoco.control.identify.fit import FEEDBACK_MIN_MA, KP_FULL_RANGE_ERROR, NOMINAL_RATE_HZ, gain_tables
 from sma_mujoco.control.kinds import KINDS
 from sma_mujoco.control.options import ControllerOptions
+from sma_mujoco.control.period import period as _period
+from sma_mujoco.control.law import (_DU, _EPS, _FBMIN, _IMAX, _ION, _IPRE, _KIND_CODE, _KNEE, _KP, _LO, _NPRM,
+                                    _OFFSET, _TABLO0, _TAUTH, _TD, _THETAPRE, _TI, _instant, _lookup)
 from sma_mujoco.wire import preisach as _pz
 
 DERIVATIVE_FILTER_N = 10.0
 NOISE_BLOCK = 1024           # noise samples pre-drawn per bundle between refills
-RATE_FILTER_S = 0.1          # time constant of the strain-rate estimate (stall detector)
 # A call up to this fraction of the control period before the next instant is on time.  The
 # caller's clock (mjData.time adds up physics steps) and the hold's grid (adds up periods) drift
 # apart by float rounding: ~5e-9 of the period after 1e4 periods, ~1e-5 after 1e6 (1 ms and
 # 0.5 ms steps at 100 Hz); 1e-3 of the period (10 µs at 100 Hz) is far below any physics step.
 DUE_TOLERANCE = 1e-3
-
-_IP, _PID, _APID, _STUDY = 0, 1, 2, 3
-_KIND_CODE = {"ip": _IP, "pid": _PID, "apid": _APID, "apid-study": _STUDY}
-assert set(_KIND_CODE) == set(KINDS)
-
-# columns of the per-bundle parameter array
-(_LO, _DU, _OFFSET, _EPS, _IMAX, _ION, _IPRE, _THETAPRE, _TAUTH, _KNEE, _FBMIN, _TABLO0, _TABLO1, _KP, _TI, _TD,
- _NPRM) = range(17)
-
-
-# ----------------------------------------------------------------------------- kernels
-@njit(cache=True, inline="always")
-def _sos_sample(sos, zi, v):
-    """One sample through a direct-form-II-transposed SOS cascade (zi: [nsec, 2], updated in place)."""
-    for s in range(sos.shape[0]):
-        b0, b1, b2, a1, a2 = sos[s, 0], sos[s, 1], sos[s, 2], sos[s, 4], sos[s, 5]  # a0 = 1
-        y = b0 * v + zi[s, 0]
-        zi[s, 0] = b1 * v - a1 * y + zi[s, 1]
-        zi[s, 1] = b2 * v - a2 * y
-        v = y
-    return v
-
-
-@njit(cache=True, inline="always")
-def _lookup(table, m, lo, step, x):
-    """Linear interpolation in the first ``m`` entries of a uniformly tabulated function (clamped)."""
-    f = (x - lo) / step
-    if f <= 0.0:
-        return table[0]
-    if f >= m - 1:
-        return table[m - 1]
-    i = int(f)
-    w = f - i
-    return table[i] * (1.0 - w) + table[i + 1] * w
-
-
-@njit(cache=True)
-def _control_step(kind, preheat_on, lead_on, ref, meas_in, heat_expected, everett, prm, gain_tab, gain_len, s, cum,
-                  n, s_base, cum_base, ref_m, integ, dterm, prev_meas, rate, stall_t, stalled, theta, first, noise,
-                  noise_std, sos, zi, zi_unit, counters, law_prm, dt, n_filt, tab_step, meas, i_ff, out):
-    """One control instant for every bundle: measure → reference model → feedforward → feedback → caps → preheat.
-
-    ``counters``: [next noise column (advanced here when noisy), Butterworth primed].
-    ``law_prm``: [stall error, stall rate, stall margin, stall time, reference-model τ].
-    """
-    use_filter = sos.shape[0] > 0
-    k_noise = counters[0]
-    primed = counters[1]
-    e_stall, r_stall, m_stall, t_stall = law_prm[0], law_prm[1], law_prm[2], law_prm[3]
-    w_ref = dt / (law_prm[4] + dt)
-    for b in range(ref.shape[0]):
-        # measurement: noise, then the optional Butterworth (primed at its steady state on the first sample)
-        y = meas_in[b]
-        if noise_std > 0.0:
-            y += noise[b, k_noise] * noise_std
-        if use_filter:
-            zb = zi[b]
-            if primed == 0:
-                for j in range(zb.shape[0]):
-                    zb[j, 0] = zi_unit[j, 0] * y
-                    zb[j, 1] = zi_unit[j, 1] * y
-            y = _sos_sample(sos, zb, y)
-        meas[b] = y
-        if first[b]:
-            prev_meas[b] = y
-            ref_m[b] = ref[b]
-            dterm[b] = 0.0
-            rate[b] = 0.0
-            first[b] = False
-        # reference model (first order, τ_ref; 0 = the reference itself) and its rate
-        r_prev = ref_m[b]
-        r = r_prev + w_ref * (ref[b] - r_prev)
-        ref_m[b] = r
-        r_dot = (r - r_prev) / dt
-        # inverse-Preisach feedforward; its memory follows the commanded static current I_IP (Eq. 4-3…4-8)
-        table = everett[b]
-        lo, du, eps, i_max = prm[b, _LO], prm[b, _DU], prm[b, _EPS], prm[b, _IMAX]
-        u_ff = _pz.inverse(table, lo, du, s[b], cum[b], n[b], r - prm[b, _OFFSET], eps)
-        u_ff = min(u_ff, i_max)
-        n[b] = _pz.commit(table, lo, du, s[b], cum[b], n[b], u_ff, eps, s[b], cum[b])
-        i_ff[b] = u_ff
-        ascending = n[b] <= 1 or (n[b] - 1) % 2 == 1
-        u = u_ff
-        if kind == 0 or (kind == 3 and u_ff < prm[b, _FBMIN]):
-            # open loop (IP), or the study's rule: feedback off below its model range (integral reset)
-            integ[b] = 0.0
-            dterm[b] = 0.0
-            stall_t[b] = 0.0
-            stalled[b] = False
-        else:
-            br = 0 if (ascending or kind == 3) else 1
-            m = gain_len[b, br]
-            tlo = prm[b, _TABLO0 + br]
-            if kind == 1:
-                kp, ti, td = prm[b, _KP], prm[b, _TI], prm[b, _TD]
-            else:
-                kp = _lookup(gain_tab[b, br, 0], m, tlo, tab_step, u_ff)
-                ti = _lookup(gain_tab[b, br, 1], m, tlo, tab_step, u_ff)
-                td = _lookup(gain_tab[b, br, 2], m, tlo, tab_step, u_ff)
-            if lead_on and kind == 2:
-                # lead: invert the local first-order lag, I = I_IP(ε_m) + τ·(dε_m/dt)/K (Eq. 4-2 per operating point)
-                tau_l = _lookup(gain_tab[b, br, 3], m, tlo, tab_step, u_ff)
-                k_l = _lookup(gain_tab[b, br, 4], m, tlo, tab_step, u_ff)
-                if k_l > 0.0:
-                    u += tau_l * r_dot / k_l
-            e = r - y
-            # derivative on the measurement, first-order filtered (Td/N); Td = 0: PI
-            if td > 0.0:
-                tf = td / n_filt
-                a = tf / (tf + dt)
-                dterm[b] = a * dterm[b] - kp * td / (tf + dt) * (y - prev_meas[b])
-            else:
-                dterm[b] = 0.0
-            rate[b] += dt / (RATE_FILTER_S + dt) * ((y - prev_meas[b]) / dt - rate[b])
-            prev_meas[b] = y
-            u += kp * e + integ[b] + dterm[b]
-            cap = i_max
-            if kind != 3:
-                # stall: the command exceeds what the major heating branch — the most current any
-                # history needs for this strain — asks for, and the strain does not follow
-                # — computed only while the strain lags and does not move: otherwise no stall can hold
-                lagging = e > e_stall and rate[b] < r_stall
-                u_heat = math.nan
-                if lagging or t_stall <= 0.0:
-                    u_heat = _pz.inverse(table, lo, du, s_base[b], cum_base[b], 1, r - prm[b, _OFFSET], eps)
-                if lagging:
-                    if u > u_heat + m_stall:
-                        stall_t[b] += dt
-                else:
-                    stall_t[b] = 0.0
-                stalled[b] = stall_t[b] >= t_stall
-                if stalled[b]:
-                    cap = max(u_heat + m_stall, prm[b, _KNEE])
-                    if cap > i_max:
-                        cap = i_max
-                # release: strain above the reference (beyond the dead band) while the feedforward descends
-                if (not ascending) and e < -e_stall and cap > prm[b, _IPRE]:
-                    cap = prm[b, _IPRE]
-            # conditional integration (anti-windup); frozen during a stall, while the preheat floor holds
-            # the output, and for a strain below a reference that needs no current (a sagging finger at
-            # rest: heating cannot lengthen the wire, it would only creep up to the onset)
-            di = kp * dt / ti * e
-            u_next = u + di
-            floor = prm[b, _IPRE] if (preheat_on and heat_expected[b]) else 0.0
-            idle = u_ff <= lo and e > 0.0
-            if not stalled[b] and not idle and not ((u_next > cap and e > 0.0)
-                                                    or (u_next < floor and (e < 0.0 or floor > 0.0))):
-                integ[b] += di
-                u = u_next
-            if stalled[b] and u > cap:
-                integ[b] -= u - cap  # bleed the frozen integral so the hold sits at the cap
-                u = cap
-            if u > cap:
-                u = cap
-        # preheat: hold (or boost to) the preheat level while a heating command is expected
-        i_on, i_pre = prm[b, _ION], prm[b, _IPRE]
-        if preheat_on and heat_expected[b]:
-            u_pre = i_pre if theta[b] >= prm[b, _THETAPRE] else i_max
-            if u < u_pre:
-                u = u_pre
-        u = min(max(u, 0.0), i_max)
-        out[b] = u
-        # modelled thermal state θ = (T − T∞)/(As − T∞): first-order heating, Eq. 5-18
-        theta[b] += dt / prm[b, _TAUTH] * ((u / i_on) ** 2 - theta[b])
-    counters[1] = 1
-    if noise_std > 0.0:
-        counters[0] = k_noise + 1
-
-
-@njit(cache=True)
-def _instant(t, ref_in, meas_in_src, heat_in, clock, due_tol, kind, preheat_on, lead_on, ref, meas_in, heat_expected,
-             everett, prm, gain_tab, gain_len, s, cum, n, s_base, cum_base, ref_m, integ, dterm, prev_meas, rate,
-             stall_t, stalled, theta, first, noise, noise_std, sos, zi, zi_unit, counters, law_prm, dt, n_filt,
-             tab_step, meas, i_ff, out):
-    """One call of the controller at time ``t``: the zero-order hold, the inputs, :func:`_control_step`.
-
-    ``clock[0]``: the next control instant (−inf: none yet; ``Controller._due``'s arithmetic).
-    Returns 0 when the instant is not due (``out`` holds the last command), 1 when ``out`` is new,
-    2 when the noise block is used up (nothing changed: the caller refills it and calls again).
-    """
-    t_next = clock[0]
-    if t + due_tol * dt < t_next:
-        return 0
-    if noise_std > 0.0 and counters[0] >= noise.shape[1]:
-        return 2
-    clock[0] = (t if t_next == -math.inf else max(t_next, t - dt)) + dt
-    for b in range(ref.shape[0]):
-        ref[b] = ref_in[b]
-        meas_in[b] = meas_in_src[b]
-        heat_expected[b] = heat_in[b]
-    _control_step(kind, preheat_on, lead_on, ref, meas_in, heat_expected, everett, prm, gain_tab, gain_len, s, cum,
-                  n, s_base, cum_base, ref_m, integ, dterm, prev_meas, rate, stall_t, stalled, theta, first, noise,
-                  noise_std, sos, zi, zi_unit, counters, law_prm, dt, n_filt, tab_step, meas, i_ff, out)
-    return 1
-
 
 # ----------------------------------------------------------------------------- the controller
 class Controller:
@@ -262,6 +68,8 @@ class Controller:
     """
 
     uses_heat_expected = True  # the simulation loop passes the reference's heat_expected
+    # the one-finger loop's control period as one compiled call (control/period.py, sim.loop.run)
+    period_kernel = staticmethod(_period)
 
     def __init__(self, identifications: list[Identification], kind: str = "apid", options: ControllerOptions | None = None,
                  *, streams=None):

@@ -29,7 +29,7 @@ caller's business).
 
 With a :class:`~sma_mujoco.control.Controller` as the policy (and the default check or one
 marked ``loop_check = "finite"``) steps 2 and 4 of a control period are one compiled call
-after ``mj_step`` (:mod:`sma_mujoco.sim.closed`): the sample of row k + 1, the early stop
+after ``mj_step`` (:mod:`sma_mujoco.control.period`): the sample of row k + 1, the early stop
 when it is an :class:`OpenAfter`, the controller's instant on reference row k + 1, the check
 and the ``ctrl`` write; the trace is the same bit for bit (``docs/model.md`` §10.7).
 """
@@ -47,6 +47,9 @@ from numba import njit
 from sma_mujoco.bundle.params import Slot
 from sma_mujoco.bundle.readout import BundleReadout, CurrentCheck
 from sma_mujoco.sim.trace import Layout, Trace, check_fits
+
+# return codes of a policy's compiled control period (control/period.py), read by Loop.controller
+OK, STOPPED, NOISE, FAULT = 0, 1, 2, 3
 
 
 def input_row_bytes(bundles: int) -> int:
@@ -122,7 +125,7 @@ class WithoutHeat:
 class OpenAfter:
     """An early stop: from row ``first_row`` on, once every recorded joint is within ``tol_rad``
     of 0 (the finger open).  Given alone as ``run``'s ``stop`` with a Controller as the policy,
-    it is evaluated inside the compiled control period (:mod:`sma_mujoco.sim.closed`)."""
+    it is evaluated inside the compiled control period (:mod:`sma_mujoco.control.period`)."""
 
     def __init__(self, first_row: int, tol_rad: float):
         self.first_row = int(first_row)
@@ -213,7 +216,7 @@ def run(plant: Plant, policy, steps: int, *, substeps: int, hold: int = 1, strai
     A :class:`~sma_mujoco.control.Controller` of the plant's bundles as the policy, with the
     default check or one marked ``loop_check = "finite"`` (the identity on finite currents,
     raising otherwise: the grip task's), runs each control period as one compiled call
-    (:mod:`sma_mujoco.sim.closed`): the same commands, the same trace, bit for bit.
+    (:mod:`sma_mujoco.control.period`): the same commands, the same trace, bit for bit.
     """
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
         raise ValueError(f"steps must be an integer ≥ 0, got {steps!r}")
@@ -323,12 +326,10 @@ class _Loop:
         return steps + 1, False
 
     def controller(self, policy, steps: int, stop, hook, check_range: bool) -> tuple[int, bool]:
-        """Each control period as one compiled call after ``mj_step`` (:func:`sma_mujoco.sim.closed.period`):
+        """Each control period as one compiled call after ``mj_step`` (:func:`sma_mujoco.control.period.period`, the policy's ``period_kernel``):
         the sample, the early stop (an :class:`OpenAfter`), the next command.  Python runs between
         them only where it must: events, snapshots, a hook or another stop (the command then waits
         for them), a noise refill, a current the compiled check refuses (``validate`` decides)."""
-        from sma_mujoco.sim import closed  # imports control, which imports this module: only for a Controller
-
         m, d, trace, check, hold, substeps = self.plant.model, self.plant.data, self.trace, self.check, self.hold, \
             self.substeps
         readout = self.plant.readout
@@ -339,15 +340,15 @@ class _Loop:
         static = (*self.sample_args, stop.first_row if compiled_stop else -1, stop.tol_rad if compiled_stop else 0.0,
                   1 + 6 * nb, self.refs, self.heats, ids, np.ascontiguousarray(readout.i_max, dtype=float),
                   check_range, *policy.instant_args())
-        period, out, ctrl = closed.period, policy._out, d.ctrl
+        period, out, ctrl = policy.period_kernel, policy._out, d.ctrl
         eager = hook is None and py_stop is None  # the next command in the same call as the sample
 
         def command(k: int) -> None:
             code = period(k, False, True, k, d.time, *static)
-            if code == closed.NOISE:
+            if code == NOISE:
                 policy.refill_noise()
                 code = period(k, False, True, k, d.time, *static)
-            if code == closed.FAULT:
+            if code == FAULT:
                 ctrl[ids] = check(out)
 
         issued = False
@@ -362,12 +363,12 @@ class _Loop:
                       and row != self.next_snap)
             code = period(row, True, issued, row, d.time, *static)
             if code:
-                if code == closed.STOPPED:
+                if code == STOPPED:
                     return row + 1, True
-                if code == closed.NOISE:
+                if code == NOISE:
                     policy.refill_noise()
                     code = period(row, False, True, row, d.time, *static)
-                if code == closed.FAULT:
+                if code == FAULT:
                     ctrl[ids] = check(out)
             if hook is not None:
                 hook(row, d)

@@ -4,21 +4,18 @@
 :func:`period` (``docs/model.md`` §10.7): after ``mj_step`` one call samples the plant into
 its trace row, evaluates the early stop (:class:`~sma_mujoco.sim.loop.OpenAfter`), runs the
 controller's instant on the step's reference row and the strains just sampled
-(:func:`sma_mujoco.control.controller._instant`), checks the currents (finite; and within
+(:func:`sma_mujoco.control.law._instant`), checks the currents (finite; and within
 [0, I_max] for the default check) and writes them to ``mjData.ctrl``.  Everything it touches
-is bound once per run; nothing is allocated.  Imported by the loop only for a Controller
-(``control`` imports ``sim.loop``: this module imports ``control``).
+is bound once per run; nothing is allocated.  The loop reaches it through the policy
+(``Controller.period_kernel``): ``control`` sits above ``sim`` and the loop imports nothing of it.
 """
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 
-from sma_mujoco.control.controller import _instant
-from sma_mujoco.sim.loop import _all_open, _sample
-
-# return codes of period()
-OK, STOPPED, NOISE, FAULT = 0, 1, 2, 3
+from sma_mujoco.control.law import _instant
+from sma_mujoco.sim.loop import FAULT, NOISE, OK, STOPPED, _all_open, _sample
 
 
 @njit(cache=True)
