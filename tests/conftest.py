@@ -8,6 +8,9 @@ import os
 import pytest
 
 os.environ.setdefault("MUJOCO_GL", "disable")
+# every figure a test checks is computed by this run, never read from a cache an earlier run
+# left on disk (studies.limits.cached; its own test turns the cache on in a temporary home)
+os.environ["SMA_MUJOCO_NO_CACHE"] = "1"
 
 
 @pytest.fixture(scope="session")

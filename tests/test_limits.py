@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from sma_mujoco import cli
+from sma_mujoco import cli, finger
 from sma_mujoco.finger import trajectories
 from sma_mujoco.studies import limits
 
@@ -60,3 +60,37 @@ def test_cli_writes_json(tmp_path, monkeypatch):
     assert cli.main(["limits", "--json", str(path)]) == 0
     data = json.loads(path.read_text())
     assert set(data) >= {"bundles", "cycles"}
+
+
+def _fake_limits(calls):
+    def fake(params, identifications=None, progress=None, threads=None):
+        calls.append(params)
+        return {"bundles": [{"joint": "mcp", "formation_min_s": 0.5, "release_min_s": math.inf}],
+                "cycles": [], "protocol": {"n": len(calls)}}
+    return fake
+
+
+def test_limits_are_kept_on_disk_between_processes_and_keyed_by_the_design(tmp_path, monkeypatch):
+    """A second process (here: an emptied in-process cache) reads the limits back exactly (inf
+    included) instead of computing them; another design computes its own; a damaged file is
+    computed again; SMA_MUJOCO_NO_CACHE computes every time."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.delenv("SMA_MUJOCO_NO_CACHE", raising=False)
+    calls = []
+    monkeypatch.setattr(limits, "limits", _fake_limits(calls))
+    monkeypatch.setattr(limits, "_CACHE", {})
+    first = limits.cached(finger.FingerParams())
+    files = list((tmp_path / "sma_mujoco" / "limits").glob("*.json"))
+    assert len(calls) == 1 and len(files) == 1
+    monkeypatch.setattr(limits, "_CACHE", {})
+    again = limits.cached(finger.FingerParams())
+    assert len(calls) == 1 and again == first and again["bundles"][0]["release_min_s"] == math.inf
+    limits.cached(finger.FingerParams(wires={"mcp": 16, "pip": 18, "dip": 45}))
+    assert len(calls) == 2 and len(list(files[0].parent.glob("*.json"))) == 2
+    files[0].write_text('{"bundles": [')  # cut short
+    monkeypatch.setattr(limits, "_CACHE", {})
+    assert limits.cached(finger.FingerParams())["protocol"] == {"n": 3} and len(calls) == 3
+    monkeypatch.setenv("SMA_MUJOCO_NO_CACHE", "1")
+    monkeypatch.setattr(limits, "_CACHE", {})
+    limits.cached(finger.FingerParams())
+    assert len(calls) == 4

@@ -32,13 +32,19 @@ The bundle-level figures are for the largest posture angle of that joint.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
+import os
+from pathlib import Path
 from typing import Callable
 
+import mujoco
 import numpy as np
 
-from sma_mujoco import finger, sim
+import sma_mujoco
+from sma_mujoco import finger, resources, sim
+from sma_mujoco.io import atomic_path
 from sma_mujoco.studies.artifacts import load_bundle_identifications
 from sma_mujoco.control.controller import Controller
 from sma_mujoco.finger import trajectories
@@ -174,9 +180,35 @@ def limits(params: finger.FingerParams = finger.FingerParams(), identifications=
 _CACHE: dict[str, dict] = {}
 
 
+def _disk_cache_file(key: str) -> Path:
+    """Where :func:`cached` keeps a design's limits between processes: keyed by the design, the
+    package's sources, its models, tasks and shipped identifications, and the MuJoCo build, so an
+    edit of any of them computes the limits again."""
+    h = hashlib.sha256(key.encode())
+    h.update(sma_mujoco.source_hash().encode())
+    h.update(f"{mujoco.__version__} {mujoco.mj_versionString()}".encode())
+    for folder, pattern in ((resources.models_dir(), "*.xml"), (resources.tasks_dir(), "*.py"),
+                            (resources.data_dir(), "*.json")):
+        for path in sorted(folder.glob(pattern)):
+            h.update(path.name.encode())
+            h.update(path.read_bytes())
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "sma_mujoco" / "limits"
+    return base / f"{h.hexdigest()[:24]}.json"
+
+
+def _read_disk_cache(path: Path) -> dict | None:
+    try:
+        with open(path) as fh:
+            result = json.load(fh)
+    except (OSError, ValueError):
+        return None  # absent, unreadable or damaged: computed again (and rewritten)
+    return result if isinstance(result, dict) and {"bundles", "cycles", "protocol"} <= result.keys() else None
+
+
 def cached(params: finger.FingerParams = finger.FingerParams(), identifications=None,
            threads: int | None = None) -> dict:
-    """:func:`limits` for a design, computed once per process (rollouts annotate their rows with it).
+    """:func:`limits` for a design, computed once per process and kept on disk between processes
+    (rollouts annotate their rows with it; ``SMA_MUJOCO_NO_CACHE=1`` computes them every time).
 
     ``identifications``: the bundles' identified controller models when not the shipped ones (their preheat
     decides the preheated formation); part of the cache key."""
@@ -184,7 +216,20 @@ def cached(params: finger.FingerParams = finger.FingerParams(), identifications=
     if identifications is not None:
         key += json.dumps([[m.created, m.plant, m.heatup.as_dict()] for m in identifications], sort_keys=True, default=str)
     if key not in _CACHE:
-        _CACHE[key] = limits(params, identifications, threads=threads)  # threads change no result
+        use_disk = os.environ.get("SMA_MUJOCO_NO_CACHE", "") in ("", "0")
+        path = _disk_cache_file(key) if use_disk else None
+        result = _read_disk_cache(path) if path is not None else None
+        if result is None:
+            result = limits(params, identifications, threads=threads)  # threads change no result
+            if path is not None:
+                try:  # a cache that cannot be written costs the next process the computation, nothing else
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    with atomic_path(path, suffix=".json.part", what="limits cache") as tmp:
+                        with open(tmp, "w") as fh:
+                            json.dump(result, fh)  # floats (and inf: 'never') round-trip exactly
+                except OSError:
+                    pass
+        _CACHE[key] = result
     return _CACHE[key]
 
 
