@@ -27,6 +27,9 @@ seeds = [0, 1, 2, 3]
 task = { settle_s = 0.2, hold_s = 0.2 }
 controller = { kind = "ip" }
 """
+# two short cases and two with a 60 s hold (seconds of wall time each): the batch engine writes
+# the short ones as they end, so a signal after the first row arrives while the long ones run
+UNEVEN = TINY.replace('seeds = [0, 1, 2, 3]', 'seeds = [0, 1]') + '[grid]\n"task.hold_s" = [0.2, 60.0]\n'
 
 
 @pytest.fixture
@@ -108,13 +111,13 @@ def _no_orphans(family: set[int]) -> bool:
 
 @pytest.fixture(scope="module")
 def reference_rows(tmp_path_factory):
-    """The tiny sweep, uninterrupted, in this process: the metrics a resumed sweep must match."""
+    """The uneven sweep, uninterrupted, in this process: the metrics a resumed sweep must match."""
     import tomllib
 
     from sma_mujoco.studies import sweep
 
     out = tmp_path_factory.mktemp("reference")
-    sweep.run_sweep(sweep.parse_config(tomllib.loads(TINY)), out, workers=1)
+    sweep.run_sweep(sweep.parse_config(tomllib.loads(UNEVEN)), out, workers=1)
     return {r["case_id"]: r["metrics"] for r in _rows(out)}
 
 
@@ -122,8 +125,9 @@ def reference_rows(tmp_path_factory):
 @pytest.mark.parametrize("how", ["SIGINT", pytest.param("SIGTERM", marks=pytest.mark.slow)])
 def test_a_signal_stops_the_sweep_cleanly_and_the_resume_is_exact(how, tmp_path, reference_rows):
     out = tmp_path / "out"
-    proc = _start_sweep(tmp_path, out)
+    proc = _start_sweep(tmp_path, out, UNEVEN)
     assert _until(lambda: proc.poll() is not None or len(_rows(out)) >= 1)
+    assert proc.poll() is None, "the sweep ended before the signal: the test would check nothing"
     family = parallel.descendants(proc.pid)
     if how == "SIGINT":
         os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
