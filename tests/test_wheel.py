@@ -97,3 +97,14 @@ def test_wheel_ships_the_license(wheel_venv):
     assert "Apache License" in text and "Version 2.0" in text
     assert (ROOT / "LICENSE").read_text() == text
     assert "License-Expression: Apache-2.0" in meta
+
+
+def test_every_subpackage_is_in_the_wheels_package_list():
+    """pyproject.toml lists the packages explicitly (models/ and tasks/ are mapped in): a new
+    subpackage missing from the list is absent from the wheel and its import fails there only."""
+    import tomllib
+
+    root = Path(__file__).resolve().parents[1]
+    listed = set(tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(root).parts) for p in (root / "sma_mujoco").rglob("__init__.py")}
+    assert found - listed == set(), f"add to [tool.setuptools] packages: {sorted(found - listed)}"
