@@ -14,7 +14,6 @@ not TOML, not JSON or not an intact recording, a flag out of its range. Each is 
 naming it, and neither the working directory nor the package's data changes.
 """
 import fcntl
-import hashlib
 import json
 import os
 import sys
@@ -24,6 +23,8 @@ import pytest
 
 from sma_mujoco import cli
 from sma_mujoco.resources import data_dir
+
+from cli_helpers import package_hash as _package_hash, run_cli, tree as _tree
 
 TINY = """[sweep]
 postures = ["tip_palmar"]
@@ -218,24 +219,6 @@ def scratch(tmp_path, monkeypatch, small_rrd):
         (tmp_path / name).mkdir()
     monkeypatch.chdir(tmp_path)
     return tmp_path
-
-
-def _tree(d: Path) -> set:
-    return {str(p.relative_to(d)) for p in d.rglob("*")}
-
-
-def _package_hash() -> str:
-    return hashlib.sha256(b"".join(p.name.encode() + p.read_bytes()
-                                   for p in sorted(data_dir().iterdir()) if p.is_file())).hexdigest()
-
-
-def run_cli(argv, capsys) -> tuple[int, str, str]:
-    try:
-        rc = cli.main(argv)
-    except SystemExit as exc:  # argparse
-        rc = exc.code
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 @pytest.mark.parametrize("argv, culprit", BAD_VALUES, ids=[" ".join(a) for a, _ in BAD_VALUES])

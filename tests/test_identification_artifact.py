@@ -13,7 +13,8 @@ from sma_mujoco.control import identify as idf
 from sma_mujoco.control.identify.artifact import GainRow, Gains, Identification
 from sma_mujoco.resources import data_dir
 from sma_mujoco.testbed import RigConfig
-from sma_mujoco.wire.preisach import EverettTable, Preisach
+from sma_mujoco.wire.preisach import EverettTable
+from test_control_identify import SyntheticPlant  # the known plant the identification tests use
 
 SHIPPED = sorted(data_dir().glob("controller_*.json"))
 
@@ -87,30 +88,10 @@ def test_a_malformed_artifact_is_one_line_naming_the_file_and_the_key(mutate, wo
         assert w in message
 
 
-class _SyntheticPlant:
-    """A known current→strain Preisach operator followed by a first-order lag."""
-
-    def __init__(self, table: EverettTable, tau_s: float = 0.4):
-        self.op = Preisach(table)
-        self.tau = tau_s
-        self.reset()
-
-    def reset(self):
-        self.op.reset()
-        self.y = float(self.op.output[0])
-
-    def hold(self, current_a, duration_s):
-        target = float(self.op.update([current_a])[0])
-        t = (np.arange(int(round(duration_s * 100))) + 1) / 100.0
-        y = target + (self.y - target) * np.exp(-t / self.tau)
-        self.y = float(y[-1])
-        return y
-
-
 def test_the_artifact_built_from_measurements_is_the_typed_model_the_controller_takes(tmp_path):
     dens = lambda a, b: np.exp(-((a - 0.26) / 0.03) ** 2) * np.exp(-((b - 0.14) / 0.04) ** 2)  # noqa: E731
     t = EverettTable.from_density(dens, 0.0, 0.4, 21)
-    plant = _SyntheticPlant(EverettTable(values=t.values * 0.036, lo=t.lo, du=t.du))
+    plant = SyntheticPlant(EverettTable(values=t.values * 0.036, lo=t.lo, du=t.du))
     grid = idf.fod_grid_a(6, 0.4)
     y_a, y_ab = idf.run_fod(plant, grid, cool_s=3.0)
     local = {"step_ma": idf.LOCAL_STEP_MA,

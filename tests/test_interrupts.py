@@ -18,6 +18,8 @@ import pytest
 from sma_mujoco import cli, interrupts, io, progress
 from sma_mujoco.studies import parallel
 
+from cli_helpers import run_cli
+
 ROOT = Path(__file__).resolve().parents[1]
 TINY = """[sweep]
 postures = ["tip_palmar"]
@@ -37,15 +39,6 @@ def scratch(tmp_path, monkeypatch):
     """An empty working directory."""
     monkeypatch.chdir(tmp_path)
     return tmp_path
-
-
-def run_cli(argv, capsys) -> tuple[int, str, str]:
-    try:
-        rc = cli.main(argv)
-    except SystemExit as exc:  # argparse
-        rc = exc.code
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 def test_rollout_interrupted_keeps_the_finished_rows(scratch, capsys, monkeypatch):

@@ -5,7 +5,6 @@ One line on stderr naming the option, exit 2, no output on stdout, nothing writt
 
 Files are written atomically: a temporary beside the target renamed onto it, never left
 behind by an interrupt or by a writer that died (``sma_mujoco.io``)."""
-import hashlib
 import json
 import os
 import subprocess
@@ -14,8 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from sma_mujoco import cli, io, resources
+from sma_mujoco import io, resources
 from sma_mujoco.resources import data_dir
+
+from cli_helpers import package_hash as _package_hash, run_cli, tree as _tree
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = """[sweep]
@@ -71,26 +72,8 @@ def scratch(tmp_path, monkeypatch):
     return tmp_path
 
 
-def _tree(d: Path) -> set:
-    return {str(p.relative_to(d)) for p in d.rglob("*")}
-
-
-def _package_hash() -> str:
-    return hashlib.sha256(b"".join(p.name.encode() + p.read_bytes()
-                                   for p in sorted(data_dir().iterdir()) if p.is_file())).hexdigest()
-
-
 def _shipped_tree() -> set:
     return {str(p) for d in io.shipped_dirs() for p in d.rglob("*") if "__pycache__" not in p.parts}
-
-
-def run_cli(argv, capsys) -> tuple[int, str, str]:
-    try:
-        rc = cli.main(argv)
-    except SystemExit as exc:  # argparse
-        rc = exc.code
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 def _one_line(err: str) -> str:

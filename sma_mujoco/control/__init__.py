@@ -20,7 +20,7 @@ The controllers see only what a prosthesis could measure: bundle strain and the
 commanded current.  Plant internals are never read.
 """
 
-import importlib as _importlib
+from sma_mujoco import lazy as _lazy
 
 from sma_mujoco.control.kinds import KINDS
 
@@ -43,14 +43,4 @@ __all__ = ["KINDS", "Controller", "Identification", "ControllerOptions", "PIDGai
            "default_identification_path", "itae_disturbance_pi", "itae_disturbance_pid", "load_identification", "tune_local"]
 
 
-def __getattr__(name: str):
-    """PEP 562: the API above loads on first use, so that a light submodule does not pay for the
-    heavy ones (a command's ``--help`` imports only light modules)."""
-    if name in _API:
-        value = getattr(_importlib.import_module(_API[name]), name)
-    elif name in _SUBMODULES:
-        value = _importlib.import_module(f"{__name__}.{name}")
-    else:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    globals()[name] = value
-    return value
+__getattr__ = _lazy.exports(__name__, globals(), _API, _SUBMODULES)  # the API above, loaded on first use

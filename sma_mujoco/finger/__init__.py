@@ -7,7 +7,7 @@ phalanx names come from :mod:`sma_mujoco.constants`.  The package exposes the mo
 API, so ``from sma_mujoco import finger; finger.FingerParams(...)`` works.
 """
 
-import importlib as _importlib
+from sma_mujoco import lazy as _lazy
 
 from sma_mujoco.constants import JOINTS, MAX_WIRES_PER_MODULE, PHALANGES
 
@@ -35,14 +35,4 @@ __all__ = ["COOLING_KINDS", "JOINTS", "MAX_WIRES_PER_MODULE", "ORIENTATIONS", "P
            "induced_rotations_deg", "load_spec", "measured_underactuation_deg", "pulley_layout", "wire_area_m2"]
 
 
-def __getattr__(name: str):
-    """PEP 562: the API above loads on first use, so that a light submodule does not pay for the
-    heavy ones (a command's ``--help`` imports only light modules)."""
-    if name in _API:
-        value = getattr(_importlib.import_module(_API[name]), name)
-    elif name in _SUBMODULES:
-        value = _importlib.import_module(f"{__name__}.{name}")
-    else:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    globals()[name] = value
-    return value
+__getattr__ = _lazy.exports(__name__, globals(), _API, _SUBMODULES)  # the API above, loaded on first use

@@ -41,7 +41,6 @@ CONTROLLERS = KINDS
 
 # ----------------------------------------------------------------------------- the loop
 RELEASE_TAIL_S = 10.0   # how long a rollout goes on after the reference release, to measure the release lag
-_OpenAfter = OpenAfter   # the rollout's early stop under its former name (the sweep's batched cycles use it)
 
 
 def control_instants(env, release_tail_s: float = RELEASE_TAIL_S) -> tuple[np.ndarray, float, int, int]:

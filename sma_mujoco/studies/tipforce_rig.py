@@ -59,8 +59,8 @@ from sma_mujoco.finger import trajectories
 from sma_mujoco.sim.batch import layout_key, run_batch
 from sma_mujoco.sim.loop import Constant, Plant
 from sma_mujoco.sim.loop import run as sim_run
+from sma_mujoco.sim.metrics import crossing_time
 from sma_mujoco.sim.trace import Trace
-from sma_mujoco.testbed.characterize import crossing_time
 from sma_mujoco.wire.materials import FATIGUE_SAFE_STRESS_PA
 
 PHALANX_JOINT = {"proximal": "mcp", "intermediate": "pip", "distal": "dip"}  # the joint that drives it

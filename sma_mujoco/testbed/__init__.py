@@ -5,7 +5,7 @@ Modules: :mod:`.rig` (``RigConfig``, ``Testbed``, the recorder), :mod:`.characte
 (the protocols), :mod:`.constants` (its fixed values).  The package exposes the rig's public API.
 """
 
-import importlib as _importlib
+from sma_mujoco import lazy as _lazy
 
 from sma_mujoco.testbed.constants import (CARRIAGE_MASS_KG, DEFAULT_PRELOAD_N, DEFAULT_SPRING_N_M, SAMPLE_HZ,
                                           STILL_LOAD_KG)
@@ -18,14 +18,4 @@ __all__ = ["CARRIAGE_MASS_KG", "DEFAULT_PRELOAD_N", "DEFAULT_SPRING_N_M", "SAMPL
            "RigConfig", "TemperatureWatch", "Testbed", "build"]
 
 
-def __getattr__(name: str):
-    """PEP 562: the API above loads on first use, so that a light submodule does not pay for the
-    heavy ones (a command's ``--help`` imports only light modules)."""
-    if name in _API:
-        value = getattr(_importlib.import_module(_API[name]), name)
-    elif name in _SUBMODULES:
-        value = _importlib.import_module(f"{__name__}.{name}")
-    else:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    globals()[name] = value
-    return value
+__getattr__ = _lazy.exports(__name__, globals(), _API, _SUBMODULES)  # the API above, loaded on first use

@@ -118,7 +118,7 @@ class _Case:
         self.steps = t_ctrl.size
         self.strain_ref = np.ascontiguousarray(ref.strains)
         self.heat = np.ascontiguousarray(ref.heat_expected)
-        self.stop = rollout._OpenAfter(n_cycle, math.radians(rollout.OPEN_TOL_DEG))
+        self.stop = sim.OpenAfter(n_cycle, math.radians(rollout.OPEN_TOL_DEG))
         self.start_s = float(env.physics.data.time)
         self.plant = sim.finger_plant(env.physics)
 
