@@ -27,6 +27,11 @@ A wire is parsed once where it enters (``wire.materials.parse_material``) and tr
 ``recommended`` or a design file) as one ``Design``.  The packages export their API lazily, so
 that a light module (the posture names, the controller kinds) does not load MuJoCo:
 ``sma-finger --help`` stays instant.
+
+Imports sit at the top of a module.  One inside a function is for an optional dependency
+(Ray, GLFW) or a heavy one a caller may never need (the command line defers its domain
+modules; a config is checked before the model loads), and says why in one comment line
+(``tests/test_deferred_imports.py``).
 """
 import hashlib as _hashlib
 import os as _os

@@ -34,6 +34,7 @@ import numba
 from numba import cfunc, types
 from numba.extending import intrinsic
 
+import sma_mujoco
 from sma_mujoco import progress
 from sma_mujoco.bundle import mjlayout as _mjlayout
 
@@ -128,8 +129,6 @@ def _native_path(source: str) -> Path:
     """Where the compiled copy of ``source`` lives: numba's cache directory (keyed by the package
     sources, ``sma_mujoco/__init__.py``), named by a hash of the source — its offsets —, the package
     sources (whatever ``NUMBA_CACHE_DIR`` is) and the MuJoCo build."""
-    import sma_mujoco
-
     key = hashlib.sha1("\0".join((source, sma_mujoco.source_hash(), mujoco.__version__, mujoco.mj_versionString(),
                                    numba.__version__)).encode()).hexdigest()[:16]
     base = Path(os.environ.get("NUMBA_CACHE_DIR") or sma_mujoco.numba_cache_dir())

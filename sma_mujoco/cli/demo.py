@@ -10,6 +10,7 @@ from sma_mujoco import interrupts
 from sma_mujoco.cli.args import add_design_argument, add_threads_arg, finger_design
 from sma_mujoco.cli.characterize import cmd_characterize
 from sma_mujoco.cli.common import design_identifications, design_record, say
+from sma_mujoco.finger.design import load_design, study_design
 from sma_mujoco.io import check_output_dir, write_json_atomic
 
 
@@ -31,8 +32,6 @@ def add_cli(sub) -> None:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """The main job on built-in defaults; writes everything under OUT/<timestamp>/."""
-    from sma_mujoco.finger.design import load_design, study_design
-
     # the study's finger (on --material's wire) and the other: --design, or the recommended one
     study = study_design() if args.material is None else finger_design(argparse.Namespace(
         design=study_design(), material=args.material))

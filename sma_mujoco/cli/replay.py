@@ -35,7 +35,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         for entity, rows in counts.items():
             print(f"  {entity:<48}{rows:>7}")
         return 0
-    import rerun
+    import rerun  # heavy: only to name the viewer's version
 
     how = (f"open it with `rerun {path}` (rerun-sdk {rerun.__version__}: pip install rerun-sdk=={rerun.__version__}) "
            f"on a machine with a display, or drop it onto the web viewer of the same version "

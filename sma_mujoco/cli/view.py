@@ -35,6 +35,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     controller = args.controller or design.controller
     # heavy: MuJoCo/numba, deferred so --help is instant
     from sma_mujoco.studies import rollout
+    from sma_mujoco.viz.render import Look
     from sma_mujoco.viz.view import Live, display_problem
 
     trajectories.posture(args.posture), trajectories.pace(args.pace)  # names checked (the error lists them)
@@ -44,8 +45,6 @@ def cmd_view(args: argparse.Namespace) -> int:
                          f"--posture {args.posture} --pace {args.pace} --controller {controller} "
                          f"--video grip.mp4")
     import mujoco.viewer  # (needs GLFW: loaded only here)
-
-    from sma_mujoco.viz.render import Look
 
     env, policy = rollout.load_episode(args.posture, args.pace, controller, params=design.finger_params(),
                                        identifications=design_identifications(design))

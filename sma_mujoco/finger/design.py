@@ -40,7 +40,9 @@ from pathlib import Path
 
 from sma_mujoco.constants import (BUNDLE_LENGTH_M, FINGER_POWER_BUDGET_W, HEAT_SINK_ALUMINIUM_W_K, JOINTS,
                                   MAX_WIRES_PER_MODULE)
-from sma_mujoco.wire.materials import FLEXINOL_150UM, FLEXINOL_300UM, PRESETS, WireMaterial
+from sma_mujoco.resources import data_dir
+from sma_mujoco.wire.materials import (FLEXINOL_150UM, FLEXINOL_300UM, PRESETS, WireMaterial, material_from_mapping,
+                                       parse_material)
 
 PALM_MAX_BUNDLE_LENGTH_MM = BUNDLE_LENGTH_M * 1e3  # the longest bundle that fits the palm (docs/model.md §1.1)
 MAX_PULLEY_RADIUS_MM = 6.0       # FingerParams: the tendon guides sit 6 mm from each joint
@@ -75,7 +77,7 @@ def cooling_label(kind: str, air_speed_m_s: float = 0.0, conductance_w_k: float 
 
 def parse_cooling_label(label: str):
     """The :class:`sma_mujoco.finger.BundleCooling` of a label (:func:`cooling_label`)."""
-    from sma_mujoco.finger.model import BundleCooling
+    from sma_mujoco.finger.model import BundleCooling  # heavy: MuJoCo; a design parses without it
 
     kind, _, value = label.partition("@")
     if kind == "heat_sink" and value:
@@ -89,7 +91,7 @@ def _cooling_of(value) -> str:
     """A cooling label from a label or a table (``BundleCooling.parse``'s forms); ValueError says why."""
     if value == "none":   # natural cooling: nothing to check (and the finger model stays unloaded)
         return "none"
-    from sma_mujoco.finger.model import BundleCooling
+    from sma_mujoco.finger.model import BundleCooling  # heavy: MuJoCo; a design parses without it
 
     if isinstance(value, str) and "@" in value:
         bc = parse_cooling_label(value)
@@ -120,7 +122,7 @@ class Design:
             raise ValueError(f"design: material {self.material.key} is not a {self.diameter_um} um wire")
 
     def finger_params(self):
-        from sma_mujoco.finger.model import FingerParams
+        from sma_mujoco.finger.model import FingerParams  # heavy: MuJoCo; a design parses without it
 
         return FingerParams(wires=dict(zip(JOINTS, self.wires)), gear=dict(zip(JOINTS, self.gears)),
                             pulley_radius_m=self.pulley_radius_mm / 1e3, passive_radius_m=self.pulley_radius_mm / 1e3,
@@ -317,8 +319,6 @@ def from_mapping(data: dict, *, base_dir: "str | Path | None" = None, default_na
 
 
 def _material(value, base_dir) -> WireMaterial | None:
-    from sma_mujoco.wire.materials import material_from_mapping, parse_material
-
     if value is None:
         return None
     try:
@@ -343,8 +343,6 @@ def study_design(controller: str = "apid", material: WireMaterial | None = None)
 
 def builtin_path(name: str) -> Path:
     """The shipped file of a built-in design (``sma_mujoco/data/designs/<name>.toml``)."""
-    from sma_mujoco.resources import data_dir
-
     return data_dir() / "designs" / f"{name}.toml"
 
 

@@ -22,9 +22,14 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 from dm_control import mujoco as dm_mujoco
+from dm_control.mujoco import wrapper
 
 from sma_mujoco import resources
+from sma_mujoco.bundle import callbacks
+from sma_mujoco.bundle.mjcf import add_bundle, finalize
+from sma_mujoco.bundle.readout import BundleReadout
 from sma_mujoco.constants import BUNDLE_LENGTH_M, JOINTS, MAX_WIRES_PER_MODULE, REST_STRESS_PA
+from sma_mujoco.wire import heat
 from sma_mujoco.wire.materials import DEFAULT_MATERIAL, WireMaterial
 
 TENDON_Y_M = {"mcp": -0.006, "pip": 0.0, "dip": 0.006}  # tendon planes (finger.xml)
@@ -61,7 +66,6 @@ class BundleCooling:
     conductance_w_k: float | None = None
 
     def __post_init__(self):
-        from sma_mujoco.wire import heat
         if self.kind not in COOLING_KINDS:
             raise ValueError(f"unknown cooling kind {self.kind!r}; valid: {list(COOLING_KINDS)}")
         for key in ("air_speed_m_s", "conductance_w_k"):
@@ -106,7 +110,6 @@ class BundleCooling:
     @property
     def fan_power_w(self) -> float:
         """Electrical power of this bundle's fan (0 without forced air)."""
-        from sma_mujoco.wire import heat
         return heat.fan_power_w(self.air_speed_m_s) if self.kind == "forced_air" else 0.0
 
 
@@ -265,7 +268,6 @@ def add_bundles(spec: mujoco.MjSpec, params: FingerParams, actuation: str) -> No
     for j in JOINTS:
         g = params.gear[j]
         if actuation == "sma":
-            from sma_mujoco.bundle.mjcf import add_bundle
             # actuator length = tendon length / G: bundle travel = tendon travel / G (Table 7-2)
             add_bundle(spec, name=f"{j}_bundle", tendon=f"{j}_tendon", wires=params.wires[j],
                        material=params.material, gear=1.0 / g,
@@ -323,8 +325,6 @@ def build_model(params: FingerParams = FingerParams(), *, scene: bool = True,
     add_bundles(spec, params, actuation)
     model = spec.compile()
     if actuation == "sma":
-        from sma_mujoco.bundle import callbacks
-        from sma_mujoco.bundle.mjcf import finalize
         set_bias_springs(spec, model, params)
         model = spec.compile()
         finalize(model)
@@ -391,7 +391,6 @@ class Physics(dm_mujoco.Physics):
     @classmethod
     def from_params(cls, params: FingerParams = FingerParams(), *, scene: bool = True,
                     actuation: str = "sma", edit_spec=None) -> "Physics":
-        from dm_control.mujoco import wrapper
         model = build_model(params, scene=scene, actuation=actuation, edit_spec=edit_spec)
         physics = cls.from_model(wrapper.MjModel(model))
         physics.params = params
@@ -432,7 +431,6 @@ class Physics(dm_mujoco.Physics):
     @property
     def bundles(self):
         """The :class:`~sma_mujoco.bundle.readout.BundleReadout` of this model (cached)."""
-        from sma_mujoco.bundle.readout import BundleReadout
         readout = getattr(self, "_bundle_readout", None)
         if readout is None or readout.model is not self.model.ptr:
             readout = BundleReadout(self.model.ptr)

@@ -46,6 +46,8 @@ from numba import njit
 
 from sma_mujoco.bundle.params import Slot
 from sma_mujoco.bundle.readout import BundleReadout, CurrentCheck
+from sma_mujoco.constants import JOINTS
+from sma_mujoco.finger.model import TOUCH_SENSORS
 from sma_mujoco.sim.trace import Layout, Trace, check_fits
 
 # return codes of a policy's compiled control period (control/period.py), read by Loop.controller
@@ -78,8 +80,6 @@ class Plant:
 def finger_plant(physics, contacts: Sequence[str] | None = None) -> Plant:
     """The finger of a dm_control :class:`sma_mujoco.finger.Physics`: its three bundles, the
     MCP/PIP/DIP joints and (default) the pad and tip touch sensors."""
-    from sma_mujoco.finger import JOINTS, TOUCH_SENSORS
-
     if contacts is None:
         contacts = tuple(f"{k}_touch" for k in TOUCH_SENSORS)
     return Plant(physics.model.ptr, physics.data.ptr, physics.bundles, joints=tuple(JOINTS),

@@ -18,6 +18,7 @@ from sma_mujoco import finger
 from sma_mujoco.constants import BUNDLE_LENGTH_M, REST_STRESS_PA
 from sma_mujoco.control import identify
 from sma_mujoco.resources import data_dir
+from sma_mujoco.testbed import RigConfig, Testbed
 from sma_mujoco.wire.materials import DEFAULT_MATERIAL, WireMaterial
 
 FINGER_BIAS_STIFFNESS_N_M_PER_WIRE = 100.0  # the palm modules' bias spring rate per wire at the bundle (docs/model.md §7.6)
@@ -35,10 +36,7 @@ def bundle_rig(wires: int, material: WireMaterial = DEFAULT_MATERIAL,
     ``bundle_length_m`` and ``cooling`` (a :class:`~sma_mujoco.finger.BundleCooling`, a kind
     name or a table; default natural cooling) give the rig the finger bundle's length and
     cooling assist: a heat sink or forced air changes the plant the controller is tuned on."""
-    from sma_mujoco.finger import BundleCooling
-    from sma_mujoco.testbed import RigConfig
-
-    c = BundleCooling.parse(cooling if cooling is not None else "none")
+    c = finger.BundleCooling.parse(cooling if cooling is not None else "none")
     return RigConfig(wires=wires, material=material, bundle_length_m=bundle_length_m,
                      bias_preload_n=wires * FINGER_REST_STRESS_PA * material.area_m2,
                      bias_stiffness_n_m=wires * bias_stiffness_n_m_per_wire,
@@ -65,8 +63,6 @@ def identify_bundle(joint: str, wires: int, levels: int = identify.DEFAULT_LEVEL
                     progress: Callable[[str], None] | None = None) -> identify.Identification:
     """Identify one finger bundle on the test bed (FOD + reaction curves), save the artifact
     (atomically; default: its shipped path)."""
-    from sma_mujoco.testbed import Testbed
-
     model = identify.identify(levels=levels, testbed=Testbed(bundle_rig(wires, material)), progress=progress)
     model.save(out or shipped_identification_path(joint, wires, material))
     return model

@@ -98,8 +98,6 @@ class _BareReplay:
 
 def _substeps(timestep_s: float) -> int:
     """Physics steps per control step of the grip task on a model stepping ``timestep_s``."""
-    from sma_mujoco.tasks import finger_grip
-
     return int(round(finger_grip.CONTROL_TIMESTEP_S / timestep_s))
 
 

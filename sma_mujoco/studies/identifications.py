@@ -31,10 +31,15 @@ import warnings
 from pathlib import Path
 from typing import Callable
 
+from scipy.optimize import brentq
+
 from sma_mujoco.constants import BUNDLE_LENGTH_M, JOINTS
+from sma_mujoco.control import identify
 from sma_mujoco.finger.design import Design, parse_cooling_label
 from sma_mujoco.resources import data_dir
 from sma_mujoco.studies import artifacts
+from sma_mujoco.testbed import Testbed
+from sma_mujoco.wire import heat
 from sma_mujoco.wire.materials import FLEXINOL_150UM, WireMaterial
 
 REFERENCE_WIRES = 45     # the wire count the explorer identifies its bundle models at
@@ -49,8 +54,6 @@ def model_path(models_dir: "str | Path", material: WireMaterial, bundle_length_m
 
     Natural cooling at 150 µm × 66 mm with the shipped levels is the shipped 45-wire DIP
     artifact (``sma_mujoco/data``), identified on the same rig at the same wire count."""
-    from sma_mujoco.control import identify
-
     if (material, float(bundle_length_mm), cooling, levels) == (FLEXINOL_150UM, BUNDLE_LENGTH_M * 1e3, "none",
                                                                 identify.DEFAULT_LEVELS):
         shipped = artifacts.shipped_identification_path("dip", REFERENCE_WIRES, material)
@@ -77,10 +80,6 @@ _loaded: dict[str, object] = {}
 
 def _onset_current_a(material) -> float:
     """The current whose steady state (martensite, still air, 66 mm) sits at As (Eq. 5-2)."""
-    from scipy.optimize import brentq
-
-    from sma_mujoco.wire import heat
-
     return brentq(lambda i: heat.steady_state_temperature_c(material, i, austenite_fraction=0.0) - material.as_c,
                   0.05 * material.max_current_a, material.max_current_a)
 
@@ -93,8 +92,6 @@ def local_grids_ma(material: WireMaterial) -> dict:
     (Joule heating ∝ I²/D², convection ∝ D·h): 0.544 A against 0.238 A, ×2.29 instead of ×4.38,
     so the default grid would put every operating point above the knee and leave no valid local
     model.  The grids are rescaled by that ratio (nothing changes for 150 µm)."""
-    from sma_mujoco.control import identify
-
     mat, ref = material, FLEXINOL_150UM
     if mat.diameter_m == ref.diameter_m:
         return {}
@@ -110,9 +107,6 @@ def bundle_model(models_dir, material: WireMaterial, bundle_length_mm: float, co
     Identified on first use (at :data:`REFERENCE_WIRES` wires on ``artifacts.bundle_rig`` with
     that length and cooling) and always *loaded from the file*, so that a run that identified
     it and a run that finds it cached control with the same numbers."""
-    from sma_mujoco.control import identify
-    from sma_mujoco.testbed import Testbed
-
     path = model_path(models_dir, material, bundle_length_mm, cooling, levels)
     if not path.exists():
         with _lock(path):
@@ -144,8 +138,6 @@ def design_models(design: Design, models_dir, levels: int, progress=None) -> lis
 
 def _check_reuse(joint: str, model, rig) -> None:
     """Warn if ``model`` was identified on another plant than ``rig``, the wire count aside."""
-    from sma_mujoco.control import identify
-
     # The model was identified at REFERENCE_WIRES wires.  bundle_rig scales the preload and the
     # spring with the wire count, so the per-wire plant is the same for every N (module
     # docstring; docs/model.md §15.3): the mismatch warning about the wire count is expected and
@@ -173,8 +165,6 @@ def identifications_for(design: Design, models_dir: "str | Path", *, levels: int
     Missing ones are identified into ``models_dir`` (``progress`` gets the steps;
     ``identify_missing(params, models_dir)``, when given, makes the per-bundle ones instead:
     a command's progress bar) and cached there for the next run."""
-    from sma_mujoco.control import identify
-
     params = design.finger_params()
     levels = identify.DEFAULT_LEVELS if levels is None else levels
     if per_bundle(design) and levels == identify.DEFAULT_LEVELS:

@@ -220,7 +220,7 @@ def check_ray_address(address: str, timeout_s: float = 5.0) -> None:
 
 def _import_ray():
     try:
-        import ray
+        import ray  # optional: the [ray] extra
     except ImportError as exc:
         raise ImportError("the Ray backend needs Ray: pip install 'sma_mujoco[ray]' (or pip install ray)") from exc
     return ray

@@ -34,7 +34,7 @@ from typing import Callable, Iterable
 
 from sma_mujoco import finger, resources
 from sma_mujoco.constants import JOINTS, PHALANGES
-from sma_mujoco.finger import trajectories
+from sma_mujoco.finger import sizing, trajectories
 from sma_mujoco.studies.tipforce_rig import measure_many
 from sma_mujoco.wire.materials import FATIGUE_SAFE_STRESS_PA
 
@@ -60,8 +60,6 @@ def energy_efficient() -> Config:
 
 def full_human_force_capped() -> Config:
     """Wires for the Table 3-1 tip forces (``sizing.run_sizing`` tip_force_sizing), ≤ 52 per module."""
-    from sma_mujoco.finger import sizing
-
     rows = sizing.run_sizing()["tip_force_sizing"]
     wires = {row["joint"]: min(int(row["wires"]), finger.MAX_WIRES_PER_MODULE) for row in rows}
     return Config("full_human_force_capped", {j: wires[j] for j in JOINTS})

@@ -63,7 +63,7 @@ def _probe(backend: str) -> str | None:
 
 def _imported_backend() -> str | None:
     """The backend of an already imported MuJoCo (None: imported with rendering disabled)."""
-    import mujoco
+    import mujoco  # imported already (the caller checked): this module is read before MuJoCo
 
     ctx = getattr(mujoco, "GLContext", None)
     return None if ctx is None else ctx.__module__.rsplit(".", 1)[-1]

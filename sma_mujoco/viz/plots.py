@@ -8,12 +8,12 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from sma_mujoco.io import atomic_path  # noqa: E402
+
 
 def save_png(fig, path: Path, **savefig) -> Path:
     """Write ``fig`` as a 110 dpi PNG, atomically (:func:`sma_mujoco.io.atomic_path`), and close it;
     ``savefig``: further ``Figure.savefig`` options."""
-    from sma_mujoco.io import atomic_path
-
     try:
         with atomic_path(path, suffix=".png") as tmp:
             fig.savefig(tmp, dpi=110, format="png", **savefig)

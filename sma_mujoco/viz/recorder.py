@@ -40,7 +40,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from sma_mujoco.bundle.readout import BundleReadout
 from sma_mujoco.constants import AMBIENT_C, JOINTS
+from sma_mujoco.io import atomic_path
 from sma_mujoco.viz.rerun_viewer import spawn_viewer
 from sma_mujoco.viz.rrd import INTEGRITY, TIMELINE, sha256_of_prefix
 from sma_mujoco.wire.materials import WireMaterial
@@ -84,7 +86,7 @@ class Recorder:
     def __init__(self, model: mujoco.MjModel, path: "str | Path | None" = None, *, spawn: bool = False,
                  application_id: str = "sma_finger", recording_name: str | None = None,
                  min_interval_s: float = MIN_INTERVAL_S):
-        import rerun as rr
+        import rerun as rr  # heavy (rerun-sdk): only once a recording is made
 
         if path is None and not spawn:
             raise ValueError("Recorder needs a path to save to and/or spawn=True")
@@ -103,8 +105,6 @@ class Recorder:
         with contextlib.ExitStack() as stack:  # a failure before the end removes the temporary
             sinks = []
             if self.path is not None:
-                from sma_mujoco.io import atomic_path
-
                 # rerun's own file sink writes a registered temporary beside the target (removed
                 # if the run is interrupted before close()); close() renames it onto the target
                 self._part = Path(stack.enter_context(atomic_path(self.path, ".part", "recording")))
@@ -122,7 +122,6 @@ class Recorder:
     # ------------------------------------------------------------------ model layout
     def _index_model(self) -> None:
         m = self.model
-        from sma_mujoco.bundle.readout import BundleReadout
 
         self.body_names = [m.body(b).name or f"body{b}" for b in range(1, m.nbody)]
         self.joints = [j for j in JOINTS if _has(m, mujoco.mjtObj.mjOBJ_JOINT, j)]
@@ -170,7 +169,7 @@ class Recorder:
 
     # ------------------------------------------------------------------ static content
     def blueprint(self):
-        import rerun.blueprint as rrb
+        import rerun.blueprint as rrb  # heavy (rerun-sdk): only once a recording is made
 
         def plot(q, title):
             return rrb.TimeSeriesView(origin=f"plots/{q}", name=title)

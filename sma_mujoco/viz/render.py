@@ -26,13 +26,17 @@ The cost (a loaded 2-core machine, Mesa's llvmpipe software rasteriser):
 from __future__ import annotations
 
 import contextlib
+import time
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from sma_mujoco.bundle.readout import BundleReadout
 from sma_mujoco.finger.trajectories import PHASES
+from sma_mujoco.io import atomic_path
 from sma_mujoco.viz import gl
+from sma_mujoco.viz.replay import temperature_rgb
 from sma_mujoco.viz.video_options import (CAMERAS, DEFAULT_CAMERA, DEFAULT_FPS, DEFAULT_SIZE, MAX_SIZE,  # noqa: F401
                                           check_video_path, parse_size)
 
@@ -52,8 +56,6 @@ class Look:
     """Colours the bundles and their tendons by wire temperature (module docstring)."""
 
     def __init__(self, model: mujoco.MjModel):
-        from sma_mujoco.bundle.readout import BundleReadout
-
         self.model = model
         try:
             self.readout = BundleReadout(model)
@@ -74,8 +76,6 @@ class Look:
         """Set the colours for the state in ``data``."""
         if self.readout is None:
             return
-        from sma_mujoco.viz.replay import temperature_rgb
-
         rgb = temperature_rgb(self.readout.temperature_c(data), float(self.readout.t_amb[0])) / 255.0
         self.model.tendon_rgba[self.tendons, :3] = rgb[self.tendon_bundle]
         self.model.geom_rgba[self.geoms, :3] = rgb[self.geom_bundle]
@@ -165,7 +165,6 @@ class VideoWriter:
 
     def __init__(self, path: "str | Path", size: tuple[int, int], fps: float, *, quality: int = 6):
         import imageio_ffmpeg  # the writer's ffmpeg binary ships in its wheel
-        from sma_mujoco.io import atomic_path
 
         self.path = Path(path)
         self.size = (int(size[0]), int(size[1]))
@@ -244,8 +243,6 @@ class GripVideo:
         self.summary: dict = {}
 
     def start(self, physics, cycle) -> None:
-        import time
-
         self._clock = time.perf_counter
         self.renderer = FrameRenderer(physics.model.ptr, self.camera, self.size)
         self.writer = VideoWriter(self.path, self.size, self.fps)

@@ -66,7 +66,7 @@ def _chunks(path: "str | Path") -> list:
 
 
 def _read_checked(path: Path) -> list:
-    from rerun.chunk import RrdReader
+    from rerun.chunk import RrdReader  # heavy (rerun-sdk): only to read a recording
 
     reader = RrdReader(path)
     store = reader.store() if hasattr(reader, "store") else None  # a rerun without it: the stream only
@@ -134,7 +134,7 @@ def sha256_of_prefix(path: Path, size: int) -> str:
 
 def _rerun_warning() -> type:
     try:
-        from rerun.error_utils import RerunWarning
+        from rerun.error_utils import RerunWarning  # heavy (rerun-sdk): only to read a recording
     except ImportError:  # another layout of the package: every warning while reading is an error
         return Warning
     return RerunWarning

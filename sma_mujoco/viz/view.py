@@ -32,7 +32,7 @@ def display_problem() -> str | None:
     if sys.platform not in ("darwin", "win32") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         return "no display (DISPLAY/WAYLAND_DISPLAY unset)"
     try:
-        import glfw
+        import glfw  # optional: a display library, only for the live viewer
     except ImportError as exc:
         return f"no GLFW ({exc})"
     with warnings.catch_warnings(record=True) as caught:

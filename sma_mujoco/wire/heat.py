@@ -114,7 +114,7 @@ def steady_state_temperature_c(material, current_a: float, length_m: float = BUN
                                temp_amb_c: float = AMBIENT_C, austenite_fraction: float = 1.0,
                                air_speed_m_s: float = 0.0, analytical: bool = False) -> float:
     """Solve Newton cooling ``I²R = h(ΔT)·A·ΔT`` (Eq. 5-2) for the wire temperature."""
-    from scipy.optimize import brentq
+    from scipy.optimize import brentq  # heavy (≈0.7 s to import): only for a steady state
 
     power = current_a**2 * material.resistance_ohm(length_m, austenite_fraction)
     if power <= 0:

@@ -68,6 +68,7 @@ from pydantic import BaseModel, ConfigDict, Field, StrictInt, StrictStr, Validat
 
 from sma_mujoco.constants import FINGER_POWER_BUDGET_W, JOINTS, MAX_WIRES_PER_MODULE
 from sma_mujoco.control.kinds import KINDS, MAX_SEED  # the samplers' seeds are numpy's 32-bit seeds
+from sma_mujoco.finger import trajectories
 from sma_mujoco.finger.design import (  # noqa: F401  (the design's constants and cooling labels, named once)
     DIAMETERS_UM,
     HEAT_SINK_DEFAULT_W_K,
@@ -411,8 +412,6 @@ def _check_cycles(postures, e) -> None:
 
 def _resolve(cfg: _Config, data: dict, source: str) -> ExploreConfig:
     """The checks a schema cannot express (ranges, names, the palm's limits); errors without the file name."""
-    from sma_mujoco.finger import trajectories
-
     def fail(key: str, why: str):
         raise ConfigError(f"{key}: {why}")
 
@@ -450,7 +449,7 @@ def _resolve(cfg: _Config, data: dict, source: str) -> ExploreConfig:
         if v not in DIAMETERS_UM:
             fail(f"design.diameter_um[{k}]", f"must be one of {list(DIAMETERS_UM)} (the Flexinol presets), got {v!r}")
     cooling = []
-    from sma_mujoco.finger import BundleCooling
+    from sma_mujoco.finger import BundleCooling  # heavy (MuJoCo): only once the schema holds
     for k, c in enumerate(_as_list(d.cooling)):
         try:
             bc = BundleCooling.parse(c.model_dump(exclude_none=True) if isinstance(c, BaseModel) else c)

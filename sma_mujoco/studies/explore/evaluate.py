@@ -44,6 +44,9 @@ import time
 
 import numpy as np
 
+from sma_mujoco.control.controller import ControllerOptions
+from sma_mujoco.finger import kinematics, trajectories
+from sma_mujoco.studies import rollout, tipforce, tipforce_rig
 from sma_mujoco.studies.explore.config import (
     JOINTS,
     MAX_WIRES_PER_MODULE,
@@ -72,8 +75,6 @@ CONSTRAINTS = ("power_budget_w", "stroke_deg", "wire_temp_c", "palm_space", "nev
 # ----------------------------------------------------------------------------- the measurement
 def stroke_margins_deg(design: Design, postures) -> dict:
     """Per joint: the largest posture angle minus the bundle's full-stroke angle (≤ 0: reachable)."""
-    from sma_mujoco.finger import kinematics, trajectories
-
     angles = np.array([trajectories.posture(p).angles_deg for p in postures])   # (postures, 3)
     full = np.array([kinematics.deg_per_stroke(USABLE_STRAIN_PCT, gear=g, pulley_radius_m=design.pulley_radius_mm / 1e3,
                                                bundle_length_m=design.bundle_length_mm / 1e3) for g in design.gears])
@@ -87,10 +88,6 @@ def _finite_or(v: float, penalty: float) -> float:
 def evaluate(design: Design, evaluation: Evaluation, constraints: Constraints, models_dir,
              progress=None) -> dict:
     """Objectives, constraints and the measured figures behind them (module docstring)."""
-    from sma_mujoco.control.controller import ControllerOptions
-    from sma_mujoco.finger import trajectories
-    from sma_mujoco.studies import rollout, tipforce, tipforce_rig
-
     t0 = time.perf_counter()
     params = design.finger_params()
     identifications = design_models(design, models_dir, evaluation.identify_levels, progress)

@@ -30,6 +30,9 @@ import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import optuna
+
+from sma_mujoco.finger import trajectories
 from sma_mujoco.io import atomic_path, write_json_atomic
 from sma_mujoco.studies.explore.config import JOINTS, OBJECTIVES, ExploreConfig
 from sma_mujoco.studies.explore.design import Design
@@ -63,8 +66,6 @@ class Row:
 
 def rows(study) -> list[Row]:
     """The completed trials (in trial order)."""
-    import optuna
-
     out = []
     for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)):
         a = t.user_attrs
@@ -161,10 +162,10 @@ def write_csv(path: Path, table: list[Row]) -> Path:
 
 
 def plot_front(path: Path, all_rows: list[Row], front_rows: list[Row], base: dict, budget_w: float) -> Path:
-    import matplotlib
+    import matplotlib  # heavy: only to plot the front
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after choosing the headless backend
 
     fig, ax = plt.subplots(figsize=(8, 5.5))
     on_front = {r.number for r in front_rows}
@@ -278,7 +279,7 @@ def champions(front_rows: list[Row], objectives, k: int) -> list[Row]:
 
 def top_designs(out: Path, picked: list[Row], cfg: ExploreConfig, progress=None) -> list[dict]:
     """Each picked design's grip cycles over every posture × pace (limits included) and one .rrd."""
-    from sma_mujoco.finger import trajectories
+    # heavy: the model (MuJoCo/numba); the report's tables and front need none of it
     from sma_mujoco.studies import rollout
     from sma_mujoco.studies.explore.evaluate import design_models
 

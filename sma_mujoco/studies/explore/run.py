@@ -6,6 +6,8 @@ import time
 from pathlib import Path
 from typing import Callable
 
+from tqdm import tqdm
+
 from sma_mujoco.io import check_output_dir, check_output_file, write_json_atomic
 from sma_mujoco.studies.explore import report
 from sma_mujoco.studies.explore import study as st
@@ -36,8 +38,6 @@ class _Progress:
         self.study, self.target, self.bar = study, target, None
         self.done = st.count(study, "COMPLETE")
         if enabled:
-            from tqdm import tqdm
-
             self.bar = tqdm(total=target, initial=min(self.done, target), unit="trial", desc="trials",
                             dynamic_ncols=True, leave=True)
             self.bar.set_postfix_str(_best_text(study))
@@ -63,7 +63,7 @@ def baseline_result(study, cfg: ExploreConfig, models_dir: Path, progress: Calla
     stored = study.user_attrs.get("baseline_result")
     if stored is not None:
         return stored
-    from sma_mujoco.studies.explore.evaluate import evaluate
+    from sma_mujoco.studies.explore.evaluate import evaluate  # heavy (the model): only when no baseline is stored
 
     if progress:
         progress("measuring the study's 15/18/45 design (outside the design space, so not a trial)")

@@ -20,14 +20,14 @@ from __future__ import annotations
 
 from typing import Callable
 
+import numpy as np
+
 from sma_mujoco.studies.explore.config import ExploreConfig
 from sma_mujoco.studies.explore.storage import _optuna
 
 
 def trial_seed(seed: int, number: int) -> int:
     """The sampler seed of trial ``number`` in a study seeded ``seed`` (a 32-bit integer)."""
-    import numpy as np
-
     return int(np.random.SeedSequence([seed, number]).generate_state(1)[0])
 
 

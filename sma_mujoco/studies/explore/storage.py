@@ -23,12 +23,17 @@ The database failing while the run uses it (a full disk, a lost server) is one l
 """
 from __future__ import annotations
 
+import fcntl
 import os
 import socket
 import time
 import warnings
 from pathlib import Path
 from typing import Callable
+
+import optuna
+import sqlalchemy.exc
+from sqlalchemy.engine import make_url
 
 from sma_mujoco.studies.explore.config import ConfigError
 
@@ -44,8 +49,6 @@ class StorageError(RuntimeError):
 
 
 def _optuna():
-    import optuna
-
     # ERROR: a failed trial's error is kept with the trial and summarised at the end of the run; Optuna's
     # own warning would print a traceback per trial (an interrupted one included) between the progress lines
     optuna.logging.set_verbosity(optuna.logging.ERROR)
@@ -59,8 +62,6 @@ def default_storage(out: Path) -> str:
 
 def display_url(url: str) -> str:
     """The storage URL without its password (for output files and messages)."""
-    from sqlalchemy.engine import make_url
-
     try:
         return make_url(url).render_as_string(hide_password=True)
     except Exception:  # noqa: BLE001  (not an SQLAlchemy URL: Optuna will say so)
@@ -71,8 +72,6 @@ def open_storage(url: str, attempts: int = 5):
     """Optuna's RDB storage of ``url`` (its schema created when the database is new).  Two
     processes creating the schema at once: the one that loses the race (a duplicate
     ``alembic_version`` row, a table that now exists) opens it again."""
-    import sqlalchemy.exc
-
     optuna = _optuna()
     kwargs = {"connect_args": {"timeout": SQLITE_TIMEOUT_S}} if url.startswith("sqlite") else {}
     try:
@@ -96,8 +95,6 @@ def open_storage(url: str, attempts: int = 5):
 def storage_failure(exc: BaseException) -> str | None:
     """What the database said, when ``exc`` is the storage failing (SQLAlchemy's error, or
     Optuna's wrapping of it: "invalid data ... exceeding max length" for a full disk); else None."""
-    import sqlalchemy.exc
-
     optuna = _optuna()
     if isinstance(exc, ConfigError):   # already the user's line
         return None
@@ -159,8 +156,6 @@ class StudyLock:
     (a server, an in-memory SQLite) it holds nothing and :attr:`sole` is False."""
 
     def __init__(self, storage_url: str, shared: bool = False):
-        import fcntl
-
         self._fh, self.sole = None, False
         path = sqlite_path(storage_url)
         if path is None:
@@ -180,8 +175,6 @@ class StudyLock:
 
     def share(self) -> None:
         """From exclusive to shared: other runs may now use the study."""
-        import fcntl
-
         if self._fh is not None and self.sole:
             fcntl.flock(self._fh, fcntl.LOCK_SH)
             self.sole = False
@@ -194,8 +187,6 @@ class StudyLock:
 
 def sqlite_path(storage_url: str) -> Path | None:
     """The database file of a SQLite URL; None for an in-memory SQLite or another database."""
-    from sqlalchemy.engine import make_url
-
     try:
         url = make_url(storage_url)
     except Exception:  # noqa: BLE001
@@ -208,8 +199,6 @@ def sqlite_path(storage_url: str) -> Path | None:
 
 def in_memory(storage_url: str) -> bool:
     """A storage that only the process that opens it sees (SQLite in memory)."""
-    from sqlalchemy.engine import make_url
-
     try:
         url = make_url(storage_url)
     except Exception:  # noqa: BLE001  (not a URL: open_storage says so)

@@ -22,6 +22,7 @@ again and stops; nothing completed is lost.  docs/model.md §15.4.
 """
 from __future__ import annotations
 
+import multiprocessing
 import os
 import signal
 import socket
@@ -97,7 +98,7 @@ class Objective:
         raise optuna.TrialPruned(f"the study has its {self.target} trials without this one")
 
     def _measure(self, trial):
-        from sma_mujoco.studies.explore.evaluate import evaluate
+        from sma_mujoco.studies.explore.evaluate import evaluate  # heavy (the model): the parent never measures
 
         design = suggest(trial, self.cfg.space)
         trial.set_user_attr("design", design.to_json())
@@ -203,8 +204,6 @@ def shares(n: int, workers: int) -> list[int]:
 def run_local_workers(specs: list[WorkerSpec], poll: Callable[[], None], poll_s: float = 2.0) -> list[int]:
     """Run the worker processes; ``poll()`` between checks (progress).  On Ctrl-C/SIGTERM,
     stop the workers (their running trials are failed, not left running) and re-raise."""
-    import multiprocessing
-
     ctx = multiprocessing.get_context("spawn")
     procs = [ctx.Process(target=worker_main, args=(s,), name=f"explore-worker-{k}", daemon=False)
              for k, s in enumerate(specs)]
@@ -233,7 +232,7 @@ def run_ray_workers(specs: list[WorkerSpec], poll: Callable[[], None], address: 
                     poll_s: float = 2.0) -> list[int]:
     """The same worker loop as Ray tasks (a local Ray with one CPU per worker, or a cluster)."""
     try:
-        import ray
+        import ray  # optional: the [ray] extra
     except ImportError:
         raise ConfigError("--backend ray needs Ray: pip install 'sma_mujoco[ray]' (or pip install ray)") from None
     if not ray.is_initialized():

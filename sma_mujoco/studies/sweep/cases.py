@@ -18,7 +18,10 @@ from dataclasses import dataclass
 from typing import Any
 
 from sma_mujoco import finger
+from sma_mujoco.bundle.mjcf import set_environment
 from sma_mujoco.constants import DEFAULT_MATERIAL_NAME
+from sma_mujoco.control.controller import ControllerOptions
+from sma_mujoco.finger.design import parse_cooling_label, study_design
 from sma_mujoco.studies.sweep.config import (
     CASE_TABLES,
     ConfigError,
@@ -53,8 +56,6 @@ def _merge(base: dict, over: dict) -> dict:
 def design_table(design) -> dict:
     """A :class:`~sma_mujoco.finger.design.Design` as a sweep's ``[design]`` (and ``[controller]``) tables:
     the keys of ``FingerParams`` it sets, the wire aside (it travels as the cases' material)."""
-    from sma_mujoco.finger.design import parse_cooling_label
-
     r = design.pulley_radius_mm / 1e3
     cooling = {}
     for j, label in zip(finger.JOINTS, design.cooling):
@@ -74,8 +75,6 @@ def with_design(config: SweepConfig, design) -> SweepConfig:
     """The sweep on another finger (``sweep --design``): the design's tables (:func:`design_table`) are the
     base of every case, the config's own keys override them, and its wire is the wire of the cases whose
     design names none.  The study's design changes nothing (its cases keep their ids)."""
-    from sma_mujoco.finger.design import study_design
-
     if design == study_design(material=design.material) and design.diameter_um == 150:
         return dataclasses.replace(config, material=design.material)
     return dataclasses.replace(config, base=_merge(design_table(design), config.base), material=design.material)
@@ -171,8 +170,6 @@ class Disturbance:
         return self.ambient_c is not None or self.air_speed_m_s is not None
 
     def __call__(self, physics) -> None:
-        from sma_mujoco.bundle.mjcf import set_environment
-
         set_environment(physics.model, physics.bundles.ids, self.ambient_c, self.air_speed_m_s)
 
 
@@ -208,8 +205,6 @@ class ResolvedCase:
 
 def resolve(case: dict) -> ResolvedCase:
     """The model's objects for a case; raises ValueError for values the model rejects."""
-    from sma_mujoco.control.controller import ControllerOptions
-
     defaults = finger.FingerParams()
     design = {k: _per_joint_with_defaults(k, v, getattr(defaults, k)) for k, v in case.get("design", {}).items()}
     if "material" in case:

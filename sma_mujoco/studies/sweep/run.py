@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Callable
 
 from sma_mujoco.sim.batch import check_threads, default_threads
-from sma_mujoco.studies import artifacts, parallel
+from sma_mujoco.studies import artifacts, parallel, rollout
 from sma_mujoco.studies.sweep.cases import case_label, expand, resolve
 from sma_mujoco.studies.sweep.cycles import BATCH_CASES, run_case, run_cases
 from sma_mujoco.studies.sweep.config import CASE_TABLES, ConfigError, SweepConfig
@@ -47,8 +47,6 @@ def check_cases(config: SweepConfig, cases: list[dict], workers: int = 1) -> Non
     could not run (:func:`rollout.check_episode`: its durations, its controller rate, a trace that
     would not fit in memory with ``workers`` cases at once).  Nothing is built or run; each
     distinct set of case tables is resolved once."""
-    from sma_mujoco.studies import rollout
-
     # the cases of one grid point share their table objects (``expand``): keyed by identity, a
     # 360,000-case grid resolves its 3,000 points, not every case (an empty table is no key)
     resolved: dict[tuple, tuple] = {}
