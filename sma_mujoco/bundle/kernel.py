@@ -41,7 +41,8 @@ def bundle_force(p, act, length) -> float:
     return -p[Param.LENGTH_SIGN] * p[Param.WIRES] * area * sigma
 
 
-@njit(cache=True, inline="always")
+# a call, not inlined (see preisach.trial_output_slope: the compile time of the step halves)
+@njit(cache=True)
 def _residual(table, lo, du, s, cum, n, eps, u, strain, p, temp, xi, mc, mdh, rhs):
     """Energy residual of the implicit step at trial input ``u`` (Eq. 5-1 × Δt) and its slope.
 

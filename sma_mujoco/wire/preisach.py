@@ -111,7 +111,10 @@ def trial_output(table, lo, du, s, cum, n, u, eps):
     return trial_output_slope(table, lo, du, s, cum, n, u, eps)[0]
 
 
-@njit(cache=True, inline="always")
+# a call, not inlined into each caller: numba inlines at its IR level, so every caller (the SMA step, the
+# inverse, commit) would compile the branch search and the Everett lookups again — a cold rollout compiles
+# in ≈ 25 s instead of ≈ 55 s, for ≈ 0.3 µs more per Preisach inverse and no change in the closed loop
+@njit(cache=True)
 def trial_output_slope(table, lo, du, s, cum, n, u, eps):
     """``(y, dy/du)``: trial output and its slope along the branch the memory selects.
 
