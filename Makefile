@@ -13,8 +13,12 @@ TOOLS := .venv-tools
 UV_VERSION := 0.13.15
 EXPORT_FLAGS := --frozen --no-emit-project --format requirements-txt --quiet
 export MUJOCO_GL ?= disable
+# the suite runs on two worker processes (pytest-xdist), each test file on one worker so that a
+# file's fixtures are built once; JOBS=0 runs it in this process, JOBS=4 on four
+JOBS ?= 2
+PYTEST := -m pytest -q -n $(JOBS) --dist loadfile
 
-.PHONY: demo test test-all test-latest test-floors lock clean
+.PHONY: demo test test-slow test-all test-latest test-floors lock clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -37,11 +41,15 @@ demo: $(VENV)/.installed-run
 # the quick loop for development: everything but the tests marked slow
 # (every published target is still checked)
 test: $(VENV)/.installed-test
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python $(PYTEST) -m "not slow"
 
-# the whole suite (what CI runs)
+# the long checks alone (CI runs them after make test)
+test-slow: $(VENV)/.installed-test
+	$(BIN)/python $(PYTEST) -m slow
+
+# the whole suite
 test-all: $(VENV)/.installed-test
-	$(BIN)/python -m pytest -q
+	$(BIN)/python $(PYTEST)
 
 # the newest versions pyproject.toml allows, in a separate environment: drift shows here first
 test-latest:
@@ -49,7 +57,7 @@ test-latest:
 	$(LATEST)/bin/python -m pip install --quiet --upgrade pip
 	$(LATEST)/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager -e '.[test]'
 	$(LATEST)/bin/python -m pip list --format=freeze > $(LATEST)/versions.txt
-	$(LATEST)/bin/python -m pytest -q -m "not slow"
+	$(LATEST)/bin/python $(PYTEST) -m "not slow"
 
 # the oldest versions pyproject.toml allows for the project's own dependencies (uv's
 # lowest-direct resolution), in a separate environment: the floors are real only if this passes
@@ -60,7 +68,7 @@ test-floors:
 	    --quiet -o $(FLOORS)/floors.txt
 	$(FLOORS)/bin/python -m pip install --quiet -r $(FLOORS)/floors.txt
 	$(FLOORS)/bin/python -m pip install --quiet --no-deps --no-build-isolation -e .
-	$(FLOORS)/bin/python -m pytest -q -m "not slow"
+	$(FLOORS)/bin/python $(PYTEST) -m "not slow"
 
 # refresh the lock from pyproject.toml (uv resolves) and its two pip-installable exports
 lock:
