@@ -81,7 +81,7 @@ def _matrix(v):
 
 
 #: A measured value: a number, NaN where the fit gave none (``null`` in the JSON).
-Measured = Annotated[float, BeforeValidator(_null_is_nan), Field(strict=True)]
+Measured = Annotated[float, Field(strict=True), BeforeValidator(_null_is_nan)]  # strict inside (pydantic 2.5)
 #: A measured value only some artifacts have (None: this one has none; NaN: the fit gave none).
 MaybeMeasured = Annotated[Optional[Annotated[float, Field(strict=True)]], BeforeValidator(_null_is_nan)]
 Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
@@ -96,7 +96,8 @@ class Section(BaseModel):
     """A section or row of the artifact; read by attribute or by its JSON key."""
 
     model_config = ConfigDict(extra="forbid", strict=True, populate_by_name=True,
-                              arbitrary_types_allowed=True)
+                              arbitrary_types_allowed=True,
+                              protected_namespaces=())  # fields named model_K, model_tau_s (pydantic < 2.10 warns)
 
     def _name(self, key: str) -> str:
         fields = type(self).model_fields
