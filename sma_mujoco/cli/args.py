@@ -8,13 +8,12 @@ A value becomes a domain object here, once, at the edge (``--material`` →
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import os
 
 from sma_mujoco.constants import DEFAULT_MATERIAL_NAME
 from sma_mujoco.control.kinds import MAX_SEED
-from sma_mujoco.finger.design import BUILTIN, DesignError, load_design, study_design
+from sma_mujoco.finger.design import BUILTIN, DesignError, load_design, study_design, with_material
 from sma_mujoco.wire.materials import parse_material
 
 
@@ -134,7 +133,7 @@ def finger_design(args: argparse.Namespace):
     if material is None or material == design.material:
         return design
     if design == study_design():
-        return dataclasses.replace(design, diameter_um=round(material.diameter_m * 1e6), material=material)
+        return with_material(design, material)
     raise ValueError(f"--material {material.key} with --design {design.name}: the design names its own wire "
                      f"({design.material.key}); set `material` in the design file instead")
 

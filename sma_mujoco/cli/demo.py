@@ -7,10 +7,10 @@ import time
 from pathlib import Path
 
 from sma_mujoco import interrupts
-from sma_mujoco.cli.args import add_design_argument, add_threads_arg, finger_design
+from sma_mujoco.cli.args import add_design_argument, add_threads_arg
 from sma_mujoco.cli.characterize import cmd_characterize
 from sma_mujoco.cli.common import design_identifications, design_record, say
-from sma_mujoco.finger.design import load_design, study_design
+from sma_mujoco.finger.design import load_design, study_design, with_material
 from sma_mujoco.io import check_output_dir, write_json_atomic
 
 
@@ -33,8 +33,7 @@ def add_cli(sub) -> None:
 def cmd_demo(args: argparse.Namespace) -> int:
     """The main job on built-in defaults; writes everything under OUT/<timestamp>/."""
     # the study's finger (on --material's wire) and the other: --design, or the recommended one
-    study = study_design() if args.material is None else finger_design(argparse.Namespace(
-        design=study_design(), material=args.material))
+    study = study_design() if args.material is None else with_material(study_design(), args.material)
     other = args.design if args.design != study_design() else load_design("recommended")
     if args.material is not None and other.material != args.material and args.design != study_design():
         raise ValueError(f"--material {args.material.key} with --design {other.name}: the design names its own wire "

@@ -9,6 +9,7 @@ from sma_mujoco.cli.args import add_design_argument, add_threads_arg, finger_des
 from sma_mujoco.cli.common import design_record
 from sma_mujoco.constants import PHALANGES
 from sma_mujoco.finger import trajectories
+from sma_mujoco.finger.design import on_study_finger
 from sma_mujoco.io import check_output_file, write_json_atomic
 
 
@@ -44,13 +45,12 @@ def add_cli(subparsers) -> None:
 def cmd_tipforce(args: argparse.Namespace) -> int:
     design = finger_design(args)
     # heavy: MuJoCo/numba, deferred so --help is instant
-    from sma_mujoco.finger.design import study_design
     from sma_mujoco.studies.tipforce import Config, config_from_wires, default_configs, format_table, run_benchmark
 
     check_output_file(args.json, "--json")
     params = design.finger_params()
     # the study's finger (on any wire): its two configs, as always; another design: that design
-    configs = default_configs() if design.to_json() == study_design().to_json() else \
+    configs = default_configs() if on_study_finger(design) else \
         [Config(design.name, dict(params.wires))]
     for text in args.wires or []:
         cfg = config_from_wires(text)

@@ -362,5 +362,10 @@ def load_design(text: str, *, where: str = "--design") -> Design:
 
 
 def with_material(design: Design, material: WireMaterial) -> Design:
-    """The design on another wire of its diameter (``--material`` beside the study design)."""
-    return replace(design, material=material)
+    """The design on another wire (``--material`` beside the study design); its diameter is the wire's."""
+    return replace(design, diameter_um=round(material.diameter_m * 1e6), material=material)
+
+
+def on_study_finger(design: Design) -> bool:
+    """Whether ``design`` is the study's 15/18/45 finger (geometry and cooling), whatever its wire and controller."""
+    return {**design.to_json(), "diameter_um": 150} == study_design().to_json()

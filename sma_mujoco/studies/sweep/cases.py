@@ -21,7 +21,7 @@ from sma_mujoco import finger
 from sma_mujoco.bundle.mjcf import set_environment
 from sma_mujoco.constants import DEFAULT_MATERIAL_NAME
 from sma_mujoco.control.controller import ControllerOptions
-from sma_mujoco.finger.design import parse_cooling_label, study_design
+from sma_mujoco.finger.design import on_study_finger, parse_cooling_label
 from sma_mujoco.studies.sweep.config import (
     CASE_TABLES,
     ConfigError,
@@ -75,7 +75,7 @@ def with_design(config: SweepConfig, design) -> SweepConfig:
     """The sweep on another finger (``sweep --design``): the design's tables (:func:`design_table`) are the
     base of every case, the config's own keys override them, and its wire is the wire of the cases whose
     design names none.  The study's design changes nothing (its cases keep their ids)."""
-    if design == study_design(material=design.material) and design.diameter_um == 150:
+    if on_study_finger(design) and design.controller == "apid":
         return dataclasses.replace(config, material=design.material)
     return dataclasses.replace(config, base=_merge(design_table(design), config.base), material=design.material)
 
