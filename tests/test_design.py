@@ -178,6 +178,20 @@ def test_a_sweep_on_a_design_runs_its_cases_on_that_finger(tmp_path):
     assert base["id"] != plain[0]["id"]
 
 
+def test_the_study_finger_on_a_300um_wire_is_still_the_study_finger(tmp_path):
+    """``--material 300um`` puts the study's finger on the thicker wire: a sweep runs its cases unchanged on
+    that wire (it used to raise), and it is the study's finger for tipforce's two configs."""
+    from sma_mujoco.studies.sweep import cases as sc
+    from sma_mujoco.studies.sweep.config import load_config
+
+    thick = fd.with_material(fd.study_design(), FLEXINOL_300UM)
+    assert thick.diameter_um == 300 and thick.material == FLEXINOL_300UM and fd.on_study_finger(thick)
+    assert not fd.on_study_finger(fd.load_design("recommended"))
+    cfg = load_config(_write(tmp_path, '[sweep]\npostures = ["lateral"]\npaces = ["fast"]\n', "sweep.toml"))
+    moved = sc.with_design(cfg, thick)
+    assert moved.base == cfg.base and moved.material == FLEXINOL_300UM
+
+
 # ----------------------------------------------------------------------------- the recommended design's targets
 RECOMMENDED_TARGETS = {"formation_fast_s": 1.3, "hold_c": 100.0, "peak_w": 45.0, "fist_distal_n": 2.0}
 STUDY_SAFE_DISTAL_N = 7.02   # the study design's fatigue-safe distal force at the cylindrical grip (tipforce)
