@@ -58,6 +58,11 @@ def source_hash() -> str:
     return _source_hash
 
 
+def cache_dir() -> _Path:
+    """The package's on-disk cache: ``$XDG_CACHE_HOME/sma_mujoco`` (default ``~/.cache/sma_mujoco``)."""
+    return _Path(_os.environ.get("XDG_CACHE_HOME") or _Path.home() / ".cache") / "sma_mujoco"
+
+
 def numba_cache_dir() -> str:
     """numba's on-disk cache keyed by the package sources.
 
@@ -66,8 +71,7 @@ def numba_cache_dir() -> str:
     any edit of the package recompile everything once instead of running stale code.
     The SMA callbacks are cached there too, per MuJoCo build (``bundle/cfuncs.py``).
     """
-    base = _Path(_os.environ.get("XDG_CACHE_HOME", _Path.home() / ".cache")) / "sma_mujoco"
-    return str(base / f"numba-{source_hash()[:12]}")
+    return str(cache_dir() / f"numba-{source_hash()[:12]}")
 
 
 if "NUMBA_CACHE_DIR" not in _os.environ:

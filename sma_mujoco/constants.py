@@ -6,6 +6,9 @@ imports its defaults from here instead of writing the number again.
 
 #: The wire every default design, rig and identification uses (a preset of ``wire.materials``).
 DEFAULT_MATERIAL_NAME = "150um"
+#: The controller kinds (docs/model.md §8.5): ``apid`` (the default, corrected a-PID), ``apid-study``
+#: (the study's literal rule), ``pid`` (fixed gains), ``ip`` (inverse-Preisach open loop).
+CONTROLLER_KINDS = ("apid", "apid-study", "pid", "ip")
 #: Length of one SMA bundle: the longest that fits the palm (docs/model.md §1.1).
 BUNDLE_LENGTH_M = 0.066
 #: Still air of the study's laboratory [°C]: the ambient of every default plant (docs/model.md §2).
@@ -28,5 +31,7 @@ FINGER_POWER_BUDGET_W = 45.0
 JOINTS = ("mcp", "pip", "dip")
 #: The phalanx each joint drives.
 PHALANGES = ("proximal", "intermediate", "distal")
+#: The touch sensors of the finger model (``<name>_touch``): the three phalanges' pads and the tip.
+TOUCH_SENSORS = ("proximal", "intermediate", "distal", "tip")
 #: Wires one palm module holds (docs/model.md §1.3).
 MAX_WIRES_PER_MODULE = 52

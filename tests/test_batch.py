@@ -5,10 +5,9 @@ import numpy as np
 import pytest
 
 from sma_mujoco import sim
-from sma_mujoco.control import Controller, ControllerOptions
+from sma_mujoco.control import ControllerOptions
 from sma_mujoco.sim.batch import check_threads, default_threads, run_batch
 from sma_mujoco.studies import rollout
-from sma_mujoco.studies.artifacts import load_bundle_identifications
 from sma_mujoco.tasks import finger_grip
 
 # short cycles: a 0.3 s settle and hold keep each case about a second of simulated time

@@ -17,7 +17,6 @@ import fcntl
 import json
 import os
 import sys
-from pathlib import Path
 
 import pytest
 

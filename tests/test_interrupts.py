@@ -17,6 +17,7 @@ import pytest
 
 from sma_mujoco import cli, interrupts, io, progress
 from sma_mujoco.studies import parallel
+from sma_mujoco.studies.sweep.store import finished_rows as _rows
 
 from cli_helpers import run_cli
 
@@ -81,11 +82,6 @@ def _until(pred, limit_s: float = 120.0) -> bool:
             return True
         time.sleep(0.1)
     return pred()
-
-
-def _rows(out: Path) -> list[dict]:
-    p = out / "results.jsonl"
-    return [json.loads(line) for line in p.read_text().splitlines() if line.strip()] if p.exists() else []
 
 
 def _start_sweep(tmp_path: Path, out: Path, config: str = TINY) -> subprocess.Popen:

@@ -217,10 +217,8 @@ def _grip_run(policy, steps=1100, **kwargs):
 
 
 @pytest.fixture(scope="module")
-def finger_models():
-    from sma_mujoco.finger import FingerParams
-
-    return rollout.load_bundle_identifications(FingerParams())
+def finger_models(bundle_identifications):
+    return bundle_identifications
 
 
 @pytest.mark.parametrize("options", [None, dict(noise_std=1e-4, seed=5, filter_cutoff_hz=20.0)],

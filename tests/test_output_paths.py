@@ -14,7 +14,6 @@ from pathlib import Path
 import pytest
 
 from sma_mujoco import io, resources
-from sma_mujoco.resources import data_dir
 
 from cli_helpers import package_hash as _package_hash, run_cli, tree as _tree
 

@@ -40,9 +40,8 @@ def cmd_sweep(args) -> int:
     # heavy: pydantic (the config), MuJoCo/numba (the checks), deferred so --help is instant
     from sma_mujoco.studies.sweep.cases import expand, with_design
     from sma_mujoco.studies.sweep.config import load_config
-    from sma_mujoco.sim.batch import default_threads
     from sma_mujoco.studies.sweep.cycles import BATCH_CASES
-    from sma_mujoco.studies.sweep.run import check_cases, estimate_s, run_sweep
+    from sma_mujoco.studies.sweep.run import check_cases, estimate_s, run_sweep, worker_threads
     from sma_mujoco.studies.sweep.store import finished_rows
 
     # everything that can be refused is refused before a file is made
@@ -63,7 +62,7 @@ def cmd_sweep(args) -> int:
     check_cases(config, todo, max(1, min(len(todo), BATCH_CASES * (args.workers or 1))))
     if len(todo) > CONFIRM_ABOVE_CASES and not args.yes:
         workers = args.workers or 1
-        threads = args.threads or (max(1, default_threads() // workers) if args.backend == "local" else 1)
+        threads = args.threads or worker_threads(workers, args.backend)
         on = f"{workers} worker(s) of {threads} thread(s)" if args.workers else f"{threads} thread(s)"
         seconds, how = estimate_s(config, todo, workers, out, say=progress.write, threads=threads)
         raise SweepTooLarge(f"{len(todo)} cases to run (more than {CONFIRM_ABOVE_CASES}): about "

@@ -169,7 +169,6 @@ class Controller:
                       self._noise, float(o.noise_std), self._sos, self._zi, self._zi_unit, self._counters,
                       self._law_prm, self.dt, DERIVATIVE_FILTER_N, GAIN_TAB_STEP_A, self._meas, self._i_ff,
                       self._out)
-        self._noisy = o.noise_std > 0
         self.reset()
 
     @classmethod

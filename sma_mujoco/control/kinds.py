@@ -1,9 +1,11 @@
 """The controller kinds (``docs/model.md`` §8.5), the seed range and the identification's default FOD
 grid, named once; light to import (configs and the command line validate against them)."""
 
+from sma_mujoco.constants import CONTROLLER_KINDS
+
 #: ``apid`` (the default, corrected a-PID), ``apid-study`` (the study's literal rule), ``pid``
 #: (fixed gains), ``ip`` (inverse-Preisach open loop).
-KINDS = ("apid", "apid-study", "pid", "ip")
+KINDS = CONTROLLER_KINDS
 
 #: The largest seed: seeds go to numpy's ``RandomState`` (sensor noise, initial angles), which
 #: takes 0 … 2³² − 1.

@@ -9,13 +9,12 @@ API, so ``from sma_mujoco import finger; finger.FingerParams(...)`` works.
 
 from sma_mujoco import lazy as _lazy
 
-from sma_mujoco.constants import JOINTS, MAX_WIRES_PER_MODULE, PHALANGES
+from sma_mujoco.constants import JOINTS, MAX_WIRES_PER_MODULE, PHALANGES, TOUCH_SENSORS
 
 #: Name → the module that defines it (``model`` imports MuJoCo and dm_control).
 _API = {
     "COOLING_KINDS": "sma_mujoco.finger.model",
     "ORIENTATIONS": "sma_mujoco.finger.model",
-    "TOUCH_SENSORS": "sma_mujoco.finger.model",
     "BundleCooling": "sma_mujoco.finger.model",
     "FingerParams": "sma_mujoco.finger.model",
     "Physics": "sma_mujoco.finger.model",

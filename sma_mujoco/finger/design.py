@@ -38,8 +38,8 @@ import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
-from sma_mujoco.constants import (BUNDLE_LENGTH_M, FINGER_POWER_BUDGET_W, HEAT_SINK_ALUMINIUM_W_K, JOINTS,
-                                  MAX_WIRES_PER_MODULE)
+from sma_mujoco.constants import (BUNDLE_LENGTH_M, CONTROLLER_KINDS, FINGER_POWER_BUDGET_W, HEAT_SINK_ALUMINIUM_W_K,
+                                  JOINTS, MAX_WIRES_PER_MODULE)
 from sma_mujoco.resources import data_dir
 from sma_mujoco.wire.materials import (FLEXINOL_150UM, FLEXINOL_300UM, PRESETS, WireMaterial, material_from_mapping,
                                        parse_material)
@@ -49,7 +49,7 @@ MAX_PULLEY_RADIUS_MM = 6.0       # FingerParams: the tendon guides sit 6 mm from
 POWER_BUDGET_W = FINGER_POWER_BUDGET_W  # the finger's electrical budget (docs/model.md §11.2, §11.3)
 DIAMETERS_UM = (150, 300)
 PRESET_OF_DIAMETER_UM = {150: FLEXINOL_150UM, 300: FLEXINOL_300UM}  # the wire of each diameter choice
-CONTROLLERS = ("apid", "apid-study", "pid", "ip")  # control.kinds.KINDS (checked in tests; that package is heavy)
+CONTROLLERS = CONTROLLER_KINDS  # control.kinds.KINDS (finger sits below control)
 HEAT_SINK_DEFAULT_W_K = HEAT_SINK_ALUMINIUM_W_K  # the plain "heat_sink" label's conductance
 STUDY_DESIGN = {"wires": (15, 18, 45), "gears": (1.0, 1.6, 1.3), "pulley_radius_mm": 2.3,
                 "bundle_length_mm": PALM_MAX_BUNDLE_LENGTH_MM, "diameter_um": 150, "cooling": ("none", "none", "none")}

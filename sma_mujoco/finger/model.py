@@ -28,7 +28,7 @@ from sma_mujoco import resources
 from sma_mujoco.bundle import callbacks
 from sma_mujoco.bundle.mjcf import add_bundle, finalize
 from sma_mujoco.bundle.readout import BundleReadout
-from sma_mujoco.constants import BUNDLE_LENGTH_M, JOINTS, MAX_WIRES_PER_MODULE, REST_STRESS_PA
+from sma_mujoco.constants import BUNDLE_LENGTH_M, JOINTS, MAX_WIRES_PER_MODULE, REST_STRESS_PA, TOUCH_SENSORS
 from sma_mujoco.wire import heat
 from sma_mujoco.wire.materials import DEFAULT_MATERIAL, WireMaterial
 
@@ -375,9 +375,6 @@ def measured_underactuation_deg(model: mujoco.MjModel) -> dict:
     clean = lambda x: round(float(x), 9) + 0.0  # noqa: E731  (Newton residue ~1e-13°, and no "-0.0")
     return {"pip_from_mcp_27_3": clean(mcp[1]), "dip_from_mcp_27_3": clean(mcp[2]),
             "dip_from_pip_90": clean(pip[2])}
-
-
-TOUCH_SENSORS = ("proximal", "intermediate", "distal", "tip")
 
 
 class Physics(dm_mujoco.Physics):

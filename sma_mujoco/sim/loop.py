@@ -46,8 +46,7 @@ from numba import njit
 
 from sma_mujoco.bundle.params import Slot
 from sma_mujoco.bundle.readout import BundleReadout, CurrentCheck
-from sma_mujoco.constants import JOINTS
-from sma_mujoco.finger.model import TOUCH_SENSORS
+from sma_mujoco.constants import JOINTS, TOUCH_SENSORS
 from sma_mujoco.sim.trace import Layout, Trace, check_fits
 
 # return codes of a policy's compiled control period (control/period.py), read by Loop.controller
@@ -332,22 +331,19 @@ class _Loop:
         for them), a noise refill, a current the compiled check refuses (``validate`` decides)."""
         m, d, trace, check, hold, substeps = self.plant.model, self.plant.data, self.trace, self.check, self.hold, \
             self.substeps
-        readout = self.plant.readout
-        nb = len(readout.ids)
-        ids = np.asarray(readout.ids, dtype=np.int64)
+        ids = np.asarray(self.plant.readout.ids, dtype=np.int64)
         compiled_stop = isinstance(stop, OpenAfter) and trace.layout.joints > 0
         py_stop = None if (stop is None or compiled_stop) else stop
         static = (*self.sample_args, stop.first_row if compiled_stop else -1, stop.tol_rad if compiled_stop else 0.0,
-                  1 + 6 * nb, self.refs, self.heats, ids, np.ascontiguousarray(readout.i_max, dtype=float),
-                  check_range, *policy.instant_args())
+                  self.refs, self.heats, check_range, *policy.instant_args())
         period, out, ctrl = policy.period_kernel, policy._out, d.ctrl
         eager = hook is None and py_stop is None  # the next command in the same call as the sample
 
         def command(k: int) -> None:
-            code = period(k, False, True, k, d.time, *static)
+            code = period(k, False, True, d.time, *static)
             if code == NOISE:
                 policy.refill_noise()
-                code = period(k, False, True, k, d.time, *static)
+                code = period(k, False, True, d.time, *static)
             if code == FAULT:
                 ctrl[ids] = check(out)
 
@@ -361,14 +357,14 @@ class _Loop:
             row = k + 1
             issued = (eager and row < steps and row % hold == 0 and row != self.next_event
                       and row != self.next_snap)
-            code = period(row, True, issued, row, d.time, *static)
+            code = period(row, True, issued, d.time, *static)
             if code:
                 if code == STOPPED:
                     return row + 1, True
                 if code == NOISE:
                     policy.refill_noise()
-                    code = period(row, False, True, row, d.time, *static)
-                if code == FAULT:
+                    command(row)
+                elif code == FAULT:
                     ctrl[ids] = check(out)
             if hook is not None:
                 hook(row, d)

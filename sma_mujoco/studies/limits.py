@@ -192,8 +192,7 @@ def _disk_cache_file(key: str) -> Path:
         for path in sorted(folder.glob(pattern)):
             h.update(path.name.encode())
             h.update(path.read_bytes())
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "sma_mujoco" / "limits"
-    return base / f"{h.hexdigest()[:24]}.json"
+    return sma_mujoco.cache_dir() / "limits" / f"{h.hexdigest()[:24]}.json"
 
 
 def _read_disk_cache(path: Path) -> dict | None:

@@ -36,7 +36,7 @@ from sma_mujoco.bundle.readout import BundleReadout
 from sma_mujoco.finger.trajectories import PHASES
 from sma_mujoco.io import atomic_path
 from sma_mujoco.viz import gl
-from sma_mujoco.viz.replay import temperature_rgb
+from sma_mujoco.viz.recorder import temperature_rgb
 from sma_mujoco.viz.video_options import (CAMERAS, DEFAULT_CAMERA, DEFAULT_FPS, DEFAULT_SIZE, MAX_SIZE,  # noqa: F401
                                           check_video_path, parse_size)
 

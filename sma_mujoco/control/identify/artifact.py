@@ -295,10 +295,6 @@ class Identification(Section):
 
     # -- use -----------------------------------------------------------------
     @property
-    def version(self) -> int:
-        return self.schema_version
-
-    @property
     def table(self) -> EverettTable:
         """The Everett table (A → strain fraction) of the feedforward and the gain scheduling."""
         e = self.everett

@@ -71,11 +71,9 @@ from sma_mujoco.control.kinds import KINDS, MAX_SEED  # the samplers' seeds are 
 from sma_mujoco.finger import trajectories
 from sma_mujoco.finger.design import (  # noqa: F401  (the design's constants and cooling labels, named once)
     DIAMETERS_UM,
-    HEAT_SINK_DEFAULT_W_K,
     MAX_PULLEY_RADIUS_MM,
     PALM_MAX_BUNDLE_LENGTH_MM,
     PRESET_OF_DIAMETER_UM,
-    STUDY_DESIGN,
     cooling_label,
     parse_cooling_label,
 )

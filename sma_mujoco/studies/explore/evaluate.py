@@ -59,17 +59,13 @@ from sma_mujoco.studies.explore.config import (
 from sma_mujoco.studies.explore.design import Design
 from sma_mujoco.studies.identifications import (  # noqa: F401  (the explorer's controller models, named here too)
     REFERENCE_WIRES,
-    WIRE_COUNT_KEYS,
     _check_reuse,
-    bundle_model,
     design_models,
     local_grids_ma,
-    model_path,
 )
 
 PENALTY_S = 20.0   # a posture never formed / never reopened: twice the default 10 s release tail
 USABLE_STRAIN_PCT = 3.6  # sizing.SizingRules.max_strain_pct: the bundle's usable stroke
-CONSTRAINTS = ("power_budget_w", "stroke_deg", "wire_temp_c", "palm_space", "never_formed", "never_released")
 
 
 # ----------------------------------------------------------------------------- the measurement

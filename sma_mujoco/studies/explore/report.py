@@ -281,12 +281,12 @@ def top_designs(out: Path, picked: list[Row], cfg: ExploreConfig, progress=None)
     """Each picked design's grip cycles over every posture × pace (limits included) and one .rrd."""
     # heavy: the model (MuJoCo/numba); the report's tables and front need none of it
     from sma_mujoco.studies import rollout
-    from sma_mujoco.studies.explore.evaluate import design_models
+    from sma_mujoco.studies.identifications import design_models
 
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for rank, r in enumerate(picked):
-        d = replace(r.as_design(), material=cfg.space.materials[r.design["diameter_um"]])
+        d = design_of(r, cfg)
         params = d.finger_params()
         identifications = design_models(d, out.parent / "identifications", cfg.evaluation.identify_levels)
         if progress:

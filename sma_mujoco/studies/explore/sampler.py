@@ -21,6 +21,7 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
+import optuna
 
 from sma_mujoco.studies.explore.config import ExploreConfig
 from sma_mujoco.studies.explore.storage import _optuna
@@ -34,7 +35,7 @@ def trial_seed(seed: int, number: int) -> int:
 def make_sampler(cfg: ExploreConfig, seed: int):
     """MOTPE (default) or NSGA-II, seeded per trial (:func:`trial_seed`); both read the constraints
     the objective sets on each trial."""
-    optuna = _optuna()
+    _optuna()  # Optuna's log level and warnings as the study sets them
 
     def build(trial_seed_: int):
         if cfg.study.sampler == "nsga2":
@@ -42,47 +43,37 @@ def make_sampler(cfg: ExploreConfig, seed: int):
         return optuna.samplers.TPESampler(seed=trial_seed_, multivariate=True, constant_liar=True,
                                           n_startup_trials=cfg.study.startup_trials)
 
-    return _trial_seeded_class()(build, seed)
+    return TrialSeededSampler(build, seed)
 
 
-_TRIAL_SEEDED = []
+class TrialSeededSampler(optuna.samplers.BaseSampler):
+    """Optuna's sampler, built anew for each trial with :func:`trial_seed`.  Both samplers keep nothing
+    between trials but their random state; what they learn they read from the study's trials."""
 
+    def __init__(self, build: Callable, seed: int):
+        self._build, self._seed = build, seed
+        self._number, self._inner = None, build(seed)
 
-def _trial_seeded_class():
-    """The sampler class (made once, when Optuna is imported): Optuna's sampler, built anew for each
-    trial with :func:`trial_seed`.  Both samplers keep nothing between trials but their random
-    state; what they learn they read from the study's trials."""
-    if _TRIAL_SEEDED:
-        return _TRIAL_SEEDED[0]
-    optuna = _optuna()
+    def _for(self, trial):
+        if trial.number != self._number:
+            self._number, self._inner = trial.number, self._build(trial_seed(self._seed, trial.number))
+        return self._inner
 
-    class TrialSeededSampler(optuna.samplers.BaseSampler):
-        def __init__(self, build: Callable, seed: int):
-            self._build, self._seed = build, seed
-            self._number, self._inner = None, build(seed)
+    def infer_relative_search_space(self, study, trial):
+        return self._for(trial).infer_relative_search_space(study, trial)
 
-        def _for(self, trial):
-            if trial.number != self._number:
-                self._number, self._inner = trial.number, self._build(trial_seed(self._seed, trial.number))
-            return self._inner
+    def sample_relative(self, study, trial, search_space):
+        return self._for(trial).sample_relative(study, trial, search_space)
 
-        def infer_relative_search_space(self, study, trial):
-            return self._for(trial).infer_relative_search_space(study, trial)
+    def sample_independent(self, study, trial, param_name, param_distribution):
+        return self._for(trial).sample_independent(study, trial, param_name, param_distribution)
 
-        def sample_relative(self, study, trial, search_space):
-            return self._for(trial).sample_relative(study, trial, search_space)
+    def before_trial(self, study, trial):
+        self._for(trial).before_trial(study, trial)
 
-        def sample_independent(self, study, trial, param_name, param_distribution):
-            return self._for(trial).sample_independent(study, trial, param_name, param_distribution)
+    def after_trial(self, study, trial, state, values):
+        self._for(trial).after_trial(study, trial, state, values)
 
-        def before_trial(self, study, trial):
-            self._for(trial).before_trial(study, trial)
+    def reseed_rng(self) -> None:
+        self._inner.reseed_rng()
 
-        def after_trial(self, study, trial, state, values):
-            self._for(trial).after_trial(study, trial, state, values)
-
-        def reseed_rng(self) -> None:
-            self._inner.reseed_rng()
-
-    _TRIAL_SEEDED.append(TrialSeededSampler)
-    return TrialSeededSampler

@@ -111,7 +111,7 @@ class Objective:
         # Optuna's constraints (≤ 0 met): Trial.set_constraint is what Optuna 5 has in place of the
         # samplers' constraints_func (deprecated in 5.0); TPE and NSGA-II rank an infeasible trial
         # below every feasible one by the sum of its violations, and study.best_trials skips it
-        for k, v in res["constraints"].items():   # the fixed ones (evaluate.CONSTRAINTS), then the config's
+        for k, v in res["constraints"].items():   # the fixed ones, then the config's
             trial.set_constraint(k, v)
         trial.set_user_attr("objectives", res["objectives"])
         trial.set_user_attr("constraints", res["constraints"])

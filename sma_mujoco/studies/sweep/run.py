@@ -245,8 +245,8 @@ def _fan_out(runnable, models_dir: Path, workers, backend, address, threads, per
                           on_result=lambda res, chunk=chunk: take_case(chunk[res.index], res))
         return
     with parallel.Pool(workers, backend, address) as pool:
-        if threads is None:  # the pool's workers share this machine's CPUs; a Ray task holds one
-            threads = max(1, default_threads() // pool.workers) if backend == "local" else 1
+        if threads is None:
+            threads = worker_threads(pool.workers, backend)
 
         def batches(cases: list[dict]) -> list[dict]:
             share = max(1, min(per_batch, math.ceil(len(cases) / pool.workers)))
@@ -258,6 +258,11 @@ def _fan_out(runnable, models_dir: Path, workers, backend, address, threads, per
         then = batches(after_identification())
         for res in pool.imap(fn, then):
             take(res, then[res.index])
+
+
+def worker_threads(workers: int, backend: str) -> int:
+    """Threads each worker steps its batches on: local workers share this machine's CPUs; a Ray task holds one."""
+    return max(1, default_threads() // workers) if backend == "local" else 1
 
 
 def estimate_s(config: SweepConfig, todo: list[dict], workers: int, out: Path, say=None,
